@@ -1,0 +1,36 @@
+"""Exception family of ``tolerance``.
+
+Every error a user can cause (a bad study file, a bad data file, a bad argument)
+is a :class:`ToleranceError`; the command line prints its message on one line and
+exits with status 1. The file-specific classes also inherit :class:`ValueError`.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ToleranceError", "StudyFileError", "DataFileError", "OutputExistsError"]
+
+
+class ToleranceError(Exception):
+    """Base class of the errors ``tolerance`` reports to its users."""
+
+
+class StudyFileError(ToleranceError, ValueError):
+    """A study or rig file is missing, unreadable or invalid.
+
+    The message names the file, the field path, the rule and the value.
+    """
+
+    def __init__(self, path, field: str | None, message: str):
+        self.path = str(path)
+        self.field = field
+        self.reason = message
+        where = f"{self.path}: {field}" if field else self.path
+        super().__init__(f"{where}: {message}")
+
+
+class DataFileError(ToleranceError, ValueError):
+    """A measured-data file is missing, unreadable or invalid."""
+
+
+class OutputExistsError(ToleranceError, FileExistsError):
+    """An output folder exists already and ``force`` was not given."""

@@ -1,0 +1,186 @@
+"""Monte Carlo docking simulation (spec §7, Eqs. 16-17), vectorised over rotors.
+
+Randomness is organised in fixed-size **random blocks** of :data:`RNG_BLOCK`
+rotors. Block ``b`` draws its numbers from ``SeedSequence(seed, spawn_key=(b,))``,
+always in the same order (per rotor: the six fixed-part pose normals x, y, z, α_F,
+β_F, γ_F, then one normal per drive source of the rig, e.g. Z, rear elevator, front
+elevator, Y, α, γ). A rotor's numbers therefore depend only on the seed and its
+index, never on how many rotors are processed at once or by how many workers:
+results are bit-identical whatever the chunk size, and the first ``M`` rotors of a
+larger run equal a run of ``M`` rotors. Every mode sees the same random numbers
+(common random numbers, spec §7 step 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .compensation import Compensation, Mode, end_frame_error, link_differentials, nc_commands
+from .docking import MeasuringCircle, gap_indexes, gaps
+from .kinematics import delta, inverse_transform, rot_x, rot_y, rot_z
+from .rig import Rig
+
+__all__ = [
+    "RNG_BLOCK",
+    "Scenario",
+    "ModelOptions",
+    "block_normals",
+    "targets",
+    "motion_errors",
+    "simulate_dockings",
+    "monte_carlo",
+]
+
+#: Rotors per random block. Part of the definition of a seed's random numbers:
+#: changing it changes every result, so it is a constant, recorded in provenance.
+RNG_BLOCK = 4096
+N_POSE_NORMALS = 6
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Docking task: nominal configuration, fixed-part scatter, measuring circle."""
+
+    nominal_q: np.ndarray  #: nominal docking configuration ``(n,)`` (mm / rad)
+    sigma_position: float  #: σ of x_F, y_F, z_F (mm), Eq. 16a
+    sigma_tilt: float  #: σ of α_F, β_F (rad), Eq. 16b
+    sigma_roll: float  #: σ of γ_F (rad), Eq. 16b
+    circle: MeasuringCircle
+    standoff: float = 0.0  #: pre-docking stand-off s along z (mm); cancels in the gaps
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """Modelling choices (spec §3.2, §5.3)."""
+
+    gap: str = "axial"  #: "axial" or "distance"
+    pose_error: str = "first_order"  #: "first_order" (Eq. 11) or "exact" (perturbed chain)
+
+
+def block_normals(seed: int, block: int, n_rotors: int, n_columns: int) -> np.ndarray:
+    """Standard normals of random block ``block``: ``(n_rotors, n_columns)``.
+
+    ``n_rotors ≤ RNG_BLOCK``; a shorter block is a prefix of the full one.
+    """
+    ss = np.random.SeedSequence(seed, spawn_key=(block,))
+    return np.random.Generator(np.random.PCG64(ss)).standard_normal((n_rotors, n_columns))
+
+
+def targets(rig: Rig, scenario: Scenario, z_pose) -> np.ndarray:
+    """Target poses ``tT = T_F · Trans(z, −s)`` from pose normals ``(N, 6)`` (Eq. 16)."""
+    z_pose = np.asarray(z_pose, dtype=float)
+    T_nom = rig.forward(scenario.nominal_q)
+    n = z_pose.shape[0]
+    T = np.zeros((n, 4, 4))
+    R = (
+        rot_x(scenario.sigma_tilt * z_pose[:, 3])
+        @ rot_y(scenario.sigma_tilt * z_pose[:, 4])
+        @ rot_z(scenario.sigma_roll * z_pose[:, 5])
+    )
+    T[:, :3, :3] = R @ T_nom[:3, :3]
+    T[:, :3, 3] = T_nom[:3, 3] + scenario.sigma_position * z_pose[:, :3]
+    T[:, 3, 3] = 1.0
+    if scenario.standoff:
+        T[:, :3, 3] -= scenario.standoff * T[:, :3, 2]
+    return T
+
+
+def motion_errors(rig: Rig, z_drives) -> np.ndarray:
+    """Joint motion errors ``Δq = G·(σ ⊙ z)`` from drive normals (Eq. 17), ``(N, n)``."""
+    return (np.asarray(z_drives, dtype=float) * rig.drives.sigma) @ rig.drives.G.T
+
+
+def simulate_dockings(
+    rig: Rig,
+    scenario: Scenario,
+    modes: Sequence[Mode],
+    comp: Compensation,
+    options: ModelOptions,
+    tT,
+    dq,
+):
+    """Dock ``N`` rotors in every mode; returns per-mode ``(max(Δ), σ(Δ), in_limits)``.
+
+    Parameters
+    ----------
+    tT : ndarray ``(N, 4, 4)``
+        Target poses.
+    dq : ndarray ``(N, n)``
+        Random joint motion errors, the same for every mode.
+    """
+    chain = rig.chain
+    tT = np.asarray(tT, dtype=float)
+    dq = np.asarray(dq, dtype=float)
+    tT_inv = inverse_transform(tT)
+    commands, evaluated = nc_commands(rig, tT, modes, comp)
+    e_static = link_differentials(rig, rig.static_errors)  # (n, 6), true static errors
+    e_motion_cols = chain.D[np.arange(chain.n_links), :, chain.joint_slots]  # (n, 6)
+    e_links = e_static + dq[..., :, None] * e_motion_cols  # (N, n, 6)
+    if options.pose_error == "exact":
+        dp = np.broadcast_to(rig.static_errors, dq.shape[:-1] + (chain.n_params,)).copy()
+        dp[..., chain.joint_indices] += dq
+    out = {}
+    for m in modes:
+        q = commands[m.name]
+        if options.pose_error == "exact":
+            E = tT_inv @ chain.forward(q, dp)
+        else:
+            U, T = evaluated.get(m.name) or chain.tails(q)
+            eps = end_frame_error(U, e_links)
+            E = tT_inv @ (T + T @ delta(eps))  # Eq. 11: T + ΔT, ΔT = T·Δ(ε)
+        mx, sd = gap_indexes(gaps(E, scenario.circle, options.gap))
+        out[m.name] = (mx, sd, rig.within_limits(q))
+    return out
+
+
+def monte_carlo(
+    rig: Rig,
+    scenario: Scenario,
+    modes: Sequence[Mode],
+    comp: Compensation,
+    options: ModelOptions,
+    *,
+    samples: int,
+    seed: int,
+    chunk_size: int = 4 * RNG_BLOCK,
+    progress: Callable[[int], None] | None = None,
+):
+    """Monte Carlo over ``samples`` rotors in chunks of whole random blocks.
+
+    Memory is bounded by ``chunk_size`` (rounded up to whole random blocks) plus
+    the per-rotor outputs. Returns ``{mode: {"max": (M,), "std": (M,),
+    "in_limits": (M,) bool}}``.
+    """
+    if samples < 1:
+        raise ValueError(f"samples must be ≥ 1; got {samples}")
+    blocks_per_chunk = max(1, -(-int(chunk_size) // RNG_BLOCK))
+    n_cols = N_POSE_NORMALS + len(rig.drives.sources)
+    out = {
+        m.name: {
+            "max": np.empty(samples),
+            "std": np.empty(samples),
+            "in_limits": np.empty(samples, dtype=bool),
+        }
+        for m in modes
+    }
+    n_blocks = -(-samples // RNG_BLOCK)
+    for first in range(0, n_blocks, blocks_per_chunk):
+        blocks = range(first, min(first + blocks_per_chunk, n_blocks))
+        z = np.concatenate(
+            [block_normals(seed, b, min(RNG_BLOCK, samples - b * RNG_BLOCK), n_cols) for b in blocks]
+        )
+        lo = first * RNG_BLOCK
+        hi = lo + z.shape[0]
+        tT = targets(rig, scenario, z[:, :N_POSE_NORMALS])
+        dq = motion_errors(rig, z[:, N_POSE_NORMALS:])
+        res = simulate_dockings(rig, scenario, modes, comp, options, tT, dq)
+        for name, (mx, sd, ok) in res.items():
+            out[name]["max"][lo:hi] = mx
+            out[name]["std"][lo:hi] = sd
+            out[name]["in_limits"][lo:hi] = ok
+        if progress is not None:
+            progress(hi - lo)
+    return out
