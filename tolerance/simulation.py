@@ -136,6 +136,46 @@ def simulate_dockings(
     return out
 
 
+def _engine(options: ModelOptions, engine: str):
+    """The docking function of the requested engine (``auto`` prefers numba)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}; got {engine!r}")
+    if engine == "numpy" or options.pose_error == "exact":
+        return simulate_dockings, "numpy"
+    try:
+        from ._numba_engine import simulate_dockings_numba
+    except ImportError:
+        if engine == "numba":
+            raise
+        return simulate_dockings, "numpy"
+    return simulate_dockings_numba, "numba"
+
+
+def _run_chunk(args):
+    """Simulate random blocks ``[first, last)``; top level so worker processes can run it."""
+    rig, scenario, modes, comp, options, seed, samples, first, last, engine = args
+    fn, _ = _engine(options, engine)
+    n_cols = N_POSE_NORMALS + len(rig.drives.sources)
+    z = np.concatenate(
+        [block_normals(seed, b, min(RNG_BLOCK, samples - b * RNG_BLOCK), n_cols) for b in range(first, last)]
+    )
+    tT = targets(rig, scenario, z[:, :N_POSE_NORMALS])
+    dq = motion_errors(rig, z[:, N_POSE_NORMALS:])
+    try:
+        res = fn(rig, scenario, modes, comp, options, tT, dq)
+    except NotImplementedError:  # e.g. a chain without closed-form IK: numpy handles any chain
+        res = simulate_dockings(rig, scenario, modes, comp, options, tT, dq)
+    return first * RNG_BLOCK, res
+
+
+ENGINES = ("auto", "numpy", "numba")
+
+
+def resolve_engine(options: ModelOptions, engine: str = "auto") -> str:
+    """Name of the engine that ``engine`` selects for these options."""
+    return _engine(options, engine)[1]
+
+
 def monte_carlo(
     rig: Rig,
     scenario: Scenario,
@@ -146,18 +186,24 @@ def monte_carlo(
     samples: int,
     seed: int,
     chunk_size: int = 4 * RNG_BLOCK,
+    workers: int = 1,
+    engine: str = "auto",
     progress: Callable[[int], None] | None = None,
 ):
     """Monte Carlo over ``samples`` rotors in chunks of whole random blocks.
 
-    Memory is bounded by ``chunk_size`` (rounded up to whole random blocks) plus
-    the per-rotor outputs. Returns ``{mode: {"max": (M,), "std": (M,),
+    Memory is bounded by ``chunk_size`` (rounded up to whole random blocks) times
+    the number of workers, plus the per-rotor outputs. The numbers do not depend on
+    ``chunk_size`` or ``workers``. Returns ``{mode: {"max": (M,), "std": (M,),
     "in_limits": (M,) bool}}``.
     """
     if samples < 1:
         raise ValueError(f"samples must be ≥ 1; got {samples}")
+    if workers < 1:
+        raise ValueError(f"workers must be ≥ 1; got {workers}")
+    _engine(options, engine)  # fail early on a bad engine name
     blocks_per_chunk = max(1, -(-int(chunk_size) // RNG_BLOCK))
-    n_cols = N_POSE_NORMALS + len(rig.drives.sources)
+    modes = tuple(modes)
     out = {
         m.name: {
             "max": np.empty(samples),
@@ -167,20 +213,27 @@ def monte_carlo(
         for m in modes
     }
     n_blocks = -(-samples // RNG_BLOCK)
-    for first in range(0, n_blocks, blocks_per_chunk):
-        blocks = range(first, min(first + blocks_per_chunk, n_blocks))
-        z = np.concatenate(
-            [block_normals(seed, b, min(RNG_BLOCK, samples - b * RNG_BLOCK), n_cols) for b in blocks]
-        )
-        lo = first * RNG_BLOCK
-        hi = lo + z.shape[0]
-        tT = targets(rig, scenario, z[:, :N_POSE_NORMALS])
-        dq = motion_errors(rig, z[:, N_POSE_NORMALS:])
-        res = simulate_dockings(rig, scenario, modes, comp, options, tT, dq)
+    jobs = [
+        (rig, scenario, modes, comp, options, seed, samples, b, min(b + blocks_per_chunk, n_blocks), engine)
+        for b in range(0, n_blocks, blocks_per_chunk)
+    ]
+
+    def store(lo, res):
         for name, (mx, sd, ok) in res.items():
+            hi = lo + len(mx)
             out[name]["max"][lo:hi] = mx
             out[name]["std"][lo:hi] = sd
             out[name]["in_limits"][lo:hi] = ok
         if progress is not None:
-            progress(hi - lo)
+            progress(len(mx))
+
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs:
+            store(*_run_chunk(job))
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for lo, res in pool.map(_run_chunk, jobs):
+                store(lo, res)
     return out

@@ -1,0 +1,521 @@
+"""Compiled (numba) docking kernel: the first-order model of :func:`simulate_dockings`.
+
+:func:`simulate_dockings_numba` computes what
+:func:`tolerance.simulation.simulate_dockings` computes for
+``options.pose_error == "first_order"`` and both gap kinds, for any list of modes
+(``none``, ``I``, ``II-K``), rotor by rotor inside one compiled loop with scalar
+and small fixed-size arithmetic. It agrees with the NumPy engine to rounding
+(≈1e-15 mm on the gaps), not bit for bit: summation orders and the libm/LAPACK
+routines differ.
+
+Requirements (otherwise :class:`NotImplementedError`, so a caller can fall back to
+the NumPy engine): the rig's closed-form inverse kinematics applies
+(``rig._closed_form_ok``), the chain has as many joints as the pose has degrees of
+freedom (``J_q`` is 6×6 for method I), and ``pose_error == "first_order"``.
+
+No per-rotor heap allocation: every work array is allocated once per call by
+:func:`simulate_dockings_numba` (one set per parallel work chunk) and passed in.
+Each rotor is independent, so the ``parallel=True`` variant gives bit-identical
+results to the serial loop whatever the number of threads.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit, prange
+
+from .compensation import Compensation, Mode, link_differentials, parse_mode
+from .rig import _R_HOME, Rig, _closed_form_constants
+
+__all__ = ["simulate_dockings_numba", "available"]
+
+_MODE_NONE, _MODE_I, _MODE_II = 0, 1, 2
+_GAP_KINDS = {"axial": 0, "distance": 1}
+#: Rotors per work chunk of the parallel kernel (fixed, so results never depend on it).
+_PAR_CHUNK = 256
+
+# Slots of the (N_MATS, 4, 4) scratch matrices.
+_TI, _TIN, _T0, _T, _H, _S1, _S2, _E = range(8)
+_N_MATS = 8
+# Slots of the (N_VECS, 6) scratch vectors.
+_EPS0, _EPS, _R, _X = range(4)
+_N_VECS = 4
+
+
+def available() -> bool:
+    """True (the module imports only if numba does)."""
+    return True
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+@njit(cache=True, fastmath=False)
+def _link(theta, d, a, alpha, beta, out):
+    """Five-parameter link transform Rz(θ)Tz(d)Tx(a)Rx(α)Ry(β) into ``out`` (4, 4)."""
+    ct, st = math.cos(theta), math.sin(theta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    out[0, 0] = ct * cb - st * sa * sb
+    out[0, 1] = -st * ca
+    out[0, 2] = ct * sb + st * sa * cb
+    out[0, 3] = a * ct
+    out[1, 0] = st * cb + ct * sa * sb
+    out[1, 1] = ct * ca
+    out[1, 2] = st * sb - ct * sa * cb
+    out[1, 3] = a * st
+    out[2, 0] = -ca * sb
+    out[2, 1] = sa
+    out[2, 2] = ca * cb
+    out[2, 3] = d
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, fastmath=False)
+def _mul(X, Y, out):
+    """``out = X @ Y`` for transforms whose last row is ``[0 0 0 1]`` (no aliasing)."""
+    for i in range(3):
+        x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
+        for j in range(3):
+            out[i, j] = x0 * Y[0, j] + x1 * Y[1, j] + x2 * Y[2, j]
+        out[i, 3] = x0 * Y[0, 3] + x1 * Y[1, 3] + x2 * Y[2, 3] + X[i, 3]
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, fastmath=False)
+def _copy4(X, out):
+    for i in range(4):
+        for j in range(4):
+            out[i, j] = X[i, j]
+
+
+@njit(cache=True, fastmath=False)
+def _inverse(T, out):
+    """Inverse of a rigid transform."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = T[j, i]
+    for i in range(3):
+        out[i, 3] = -(T[0, i] * T[0, 3] + T[1, i] * T[1, 3] + T[2, i] * T[2, 3])
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, fastmath=False)
+def _exp_se3(e0, e1, e2, w0, w1, w2, out):
+    """``H(e)``: Rodrigues rotation of ``(w0, w1, w2)`` and translation ``(e0, e1, e2)``."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    if th2 < 1e-16:
+        s1 = 1.0 - th2 / 6.0
+        s2 = 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        s1 = math.sin(th) / th
+        s2 = (1.0 - math.cos(th)) / (th * th)
+    # K = skew(w) in the layout of kinematics.delta
+    k01, k02, k10, k12, k20, k21 = -w2, w1, w2, -w0, -w1, w0
+    # K @ K (diagonal terms of K are zero)
+    kk00 = k01 * k10 + k02 * k20
+    kk01 = k02 * k21
+    kk02 = k01 * k12
+    kk10 = k12 * k20
+    kk11 = k10 * k01 + k12 * k21
+    kk12 = k10 * k02
+    kk20 = k21 * k10
+    kk21 = k20 * k01
+    kk22 = k20 * k02 + k21 * k12
+    out[0, 0] = 1.0 + s2 * kk00
+    out[0, 1] = s1 * k01 + s2 * kk01
+    out[0, 2] = s1 * k02 + s2 * kk02
+    out[1, 0] = s1 * k10 + s2 * kk10
+    out[1, 1] = 1.0 + s2 * kk11
+    out[1, 2] = s1 * k12 + s2 * kk12
+    out[2, 0] = s1 * k20 + s2 * kk20
+    out[2, 1] = s1 * k21 + s2 * kk21
+    out[2, 2] = 1.0 + s2 * kk22
+    out[0, 3] = e0
+    out[1, 3] = e1
+    out[2, 3] = e2
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, fastmath=False)
+def _vee(E, out):
+    out[0] = E[0, 3]
+    out[1] = E[1, 3]
+    out[2] = E[2, 3]
+    out[3] = 0.5 * (E[2, 1] - E[1, 2])
+    out[4] = 0.5 * (E[0, 2] - E[2, 0])
+    out[5] = 0.5 * (E[1, 0] - E[0, 1])
+
+
+@njit(cache=True, fastmath=False)
+def _ik(T, ikc, Rh, q):
+    """Closed-form inverse kinematics (spec §4.5) of the pose ``T`` into ``q`` (6,)."""
+    a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
+        ikc[0], ikc[1], ikc[2], ikc[3], ikc[4], ikc[5], ikc[6], ikc[7], ikc[8]
+    )
+    # M = R · R_homeᵀ, only the five entries used
+    m02 = T[0, 0] * Rh[2, 0] + T[0, 1] * Rh[2, 1] + T[0, 2] * Rh[2, 2]
+    m10 = T[1, 0] * Rh[0, 0] + T[1, 1] * Rh[0, 1] + T[1, 2] * Rh[0, 2]
+    m11 = T[1, 0] * Rh[1, 0] + T[1, 1] * Rh[1, 1] + T[1, 2] * Rh[1, 2]
+    m12 = T[1, 0] * Rh[2, 0] + T[1, 1] * Rh[2, 1] + T[1, 2] * Rh[2, 2]
+    m22 = T[2, 0] * Rh[2, 0] + T[2, 1] * Rh[2, 1] + T[2, 2] * Rh[2, 2]
+    s = -m12
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    alpha = math.asin(s)
+    gamma = math.atan2(m10, m11)
+    beta = math.atan2(m02, m22)
+    cb, sb = math.cos(beta), math.sin(beta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    reach = a4 + d6 * ca
+    h = a3 + d5
+    dd2 = T[0, 3] - cb * h - sb * reach
+    dd4 = T[1, 3] - a1 + d6 * sa
+    dd1 = T[2, 3] - a2 + sb * h - cb * reach
+    q[0] = dd1 - o1
+    q[1] = dd2 - o2
+    q[2] = beta
+    q[3] = dd4 - o4
+    q[4] = alpha
+    q[5] = gamma
+
+
+@njit(cache=True, fastmath=False)
+def _tails(q, nominal, slots, A, U, T):
+    """Link transforms ``A``, tails ``U_i = A_{i+1}···A_n`` and pose ``T`` at ``q``."""
+    n = nominal.shape[0]
+    for i in range(n):
+        th = nominal[i, 0]
+        d = nominal[i, 1]
+        if slots[i] == 0:
+            th = th + q[i]
+        else:
+            d = d + q[i]
+        _link(th, d, nominal[i, 2], nominal[i, 3], nominal[i, 4], A[i])
+    Ul = U[n - 1]
+    for r in range(4):
+        for c in range(4):
+            Ul[r, c] = 1.0 if r == c else 0.0
+    for i in range(n - 2, -1, -1):
+        _mul(A[i + 1], U[i + 1], U[i])
+    _mul(A[0], U[0], T)
+
+
+@njit(cache=True, fastmath=False)
+def _ad_inv_add(Ui, e0, e1, e2, w0, w1, w2, out, k, acc):
+    """``out[k:k+6] (+)= Ad⁻¹(U_i)·e``: ``d' = Rᵀ(d + w × p)``, ``w' = Rᵀ w``."""
+    p0, p1, p2 = Ui[0, 3], Ui[1, 3], Ui[2, 3]
+    d0 = e0 + (w1 * p2 - w2 * p1)
+    d1 = e1 + (w2 * p0 - w0 * p2)
+    d2 = e2 + (w0 * p1 - w1 * p0)
+    for c in range(3):
+        t = Ui[0, c] * d0 + Ui[1, c] * d1 + Ui[2, c] * d2
+        r = Ui[0, c] * w0 + Ui[1, c] * w1 + Ui[2, c] * w2
+        if acc:
+            out[k + c] += t
+            out[k + 3 + c] += r
+        else:
+            out[k + c] = t
+            out[k + 3 + c] = r
+
+
+@njit(cache=True, fastmath=False)
+def _end_frame_error(U, el, out):
+    """``ε = Σ_i Ad⁻¹(U_i)·e_i`` into ``out`` (6,)."""
+    for c in range(6):
+        out[c] = 0.0
+    for i in range(el.shape[0]):
+        _ad_inv_add(U[i], el[i, 0], el[i, 1], el[i, 2], el[i, 3], el[i, 4], el[i, 5], out, 0, True)
+
+
+@njit(cache=True, fastmath=False)
+def _solve(Ab, x):
+    """Solve the ``m×m`` system held augmented in ``Ab`` (m, m+1); Gaussian elimination
+    with partial pivoting, in place. Writes the solution into ``x`` (m,)."""
+    m = Ab.shape[0]
+    for c in range(m):
+        p = c
+        big = abs(Ab[c, c])
+        for r in range(c + 1, m):
+            v = abs(Ab[r, c])
+            if v > big:
+                big = v
+                p = r
+        if p != c:
+            for k in range(c, m + 1):
+                t = Ab[c, k]
+                Ab[c, k] = Ab[p, k]
+                Ab[p, k] = t
+        piv = Ab[c, c]
+        for r in range(c + 1, m):
+            f = Ab[r, c] / piv
+            if f != 0.0:
+                for k in range(c + 1, m + 1):
+                    Ab[r, k] -= f * Ab[c, k]
+    for c in range(m - 1, -1, -1):
+        s = Ab[c, m]
+        for k in range(c + 1, m):
+            s -= Ab[c, k] * x[k]
+        x[c] = s / Ab[c, c]
+
+
+@njit(cache=True, fastmath=False)
+def _execute(q, U, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
+             el, eps, M, E, g, out_max, out_std, out_ok, mi, r):
+    """Executed pose of command ``q`` (tails ``U``, pose ``T``) with the true static
+    errors and the rotor's motion errors ``dqr``; gap indexes into ``out_*[mi, r]``."""
+    n = el.shape[0]
+    for i in range(n):
+        for c in range(6):
+            el[i, c] = e_static[i, c] + dqr[i] * mcols[i, c]
+    _end_frame_error(U, el, eps)
+    d0, d1, d2, w0, w1, w2 = eps[0], eps[1], eps[2], eps[3], eps[4], eps[5]
+    # M = T + T·Δ(ε)  (Eq. 11), Δ's rotation block in the layout of kinematics.delta
+    for i in range(3):
+        t0, t1, t2 = T[i, 0], T[i, 1], T[i, 2]
+        M[i, 0] = t0 + (t1 * w2 + t2 * (-w1))
+        M[i, 1] = t1 + (t0 * (-w2) + t2 * w0)
+        M[i, 2] = t2 + (t0 * w1 + t1 * (-w0))
+        M[i, 3] = T[i, 3] + (t0 * d0 + t1 * d1 + t2 * d2)
+    M[3, 0] = 0.0
+    M[3, 1] = 0.0
+    M[3, 2] = 0.0
+    M[3, 3] = 1.0
+    _mul(Ti, M, E)
+    npts = pts.shape[0]
+    if gap_kind == 0:
+        for j in range(npts):
+            g[j] = abs(E[2, 0] * pts[j, 0] + E[2, 1] * pts[j, 1] + E[2, 3])
+    else:
+        for j in range(npts):
+            px, py, pz = pts[j, 0], pts[j, 1], pts[j, 2]
+            s = 0.0
+            for i in range(3):
+                v = E[i, 0] * px + E[i, 1] * py + E[i, 2] * pz + E[i, 3] - pts[j, i]
+                s += v * v
+            g[j] = math.sqrt(s)
+    mx = g[0]
+    tot = 0.0
+    for j in range(npts):
+        if g[j] > mx:
+            mx = g[j]
+        tot += g[j]
+    mean = tot / npts
+    ss = 0.0
+    for j in range(npts):
+        v = g[j] - mean
+        ss += v * v
+    out_max[mi, r] = mx
+    out_std[mi, r] = math.sqrt(ss / (npts - 1))
+    ok = True
+    for i in range(n):
+        if not (q[i] >= limits[i, 0] and q[i] <= limits[i, 1]):
+            ok = False
+    out_ok[mi, r] = ok
+
+
+@njit(cache=True, fastmath=False)
+def _rotor(r, tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+           gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0,
+           Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok):
+    """All modes of rotor ``r`` (work arrays: Mt, A, U0, U, Q, V, el, Ab, g)."""
+    n = nominal.shape[0]
+    tTr = tT[r]
+    dqr = dq[r]
+    Ti, Tin, T0, T, H, S1, S2, E = Mt[0], Mt[1], Mt[2], Mt[3], Mt[4], Mt[5], Mt[6], Mt[7]
+    q0, q = Q[0], Q[1]
+    eps0, eps, rv, x = V[0], V[1], V[2], V[3]
+    n_modes = mode_kind.shape[0]
+
+    _inverse(tTr, Ti)
+    _ik(tTr, ikc, Rh, q0)
+    _tails(q0, nominal, slots, A, U0, T0)
+    if need_eps0:
+        _end_frame_error(U0, e_known, eps0)
+
+    for mi in range(n_modes):
+        kind = mode_kind[mi]
+        if kind == 0:
+            _execute(q0, U0, T0, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
+                     el, eps, S1, E, g, out_max, out_std, out_ok, mi, r)
+        elif kind == 1:
+            # J_q(q0) columns Ad⁻¹(U_i)·D_i[:, slot], augmented with ε_s(q0)
+            for i in range(n):
+                _ad_inv_add(U0[i], mcols[i, 0], mcols[i, 1], mcols[i, 2],
+                            mcols[i, 3], mcols[i, 4], mcols[i, 5], x, 0, False)
+                for c in range(6):
+                    Ab[c, i] = x[c]
+            for c in range(6):
+                Ab[c, n] = eps0[c]
+            _solve(Ab, x)
+            for i in range(n):
+                q[i] = q0[i] - kappa * x[i]
+            _tails(q, nominal, slots, A, U, T)
+            _execute(q, U, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
+                     el, eps, S1, E, g, out_max, out_std, out_ok, mi, r)
+
+    if k_max > 0:
+        _copy4(tTr, Tin)
+        _copy4(T0, T)
+        for c in range(6):
+            eps[c] = eps0[c]
+        Uc = U0
+        for k in range(1, k_max + 1):
+            # r = vee(tT⁻¹ · T · H(ε)), predicted residual w.r.t. target
+            _mul(Ti, T, S1)
+            _exp_se3(eps[0], eps[1], eps[2], eps[3], eps[4], eps[5], H)
+            _mul(S1, H, S2)
+            _vee(S2, rv)
+            # T_in ← T_in · H(−λ r)
+            ml = -lam
+            _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5], H)
+            _mul(Tin, H, S1)
+            _copy4(S1, Tin)
+            _ik(Tin, ikc, Rh, q)
+            _tails(q, nominal, slots, A, U, T)
+            Uc = U
+            for mi in range(n_modes):
+                if mode_kind[mi] == 2 and mode_iter[mi] == k:
+                    _execute(q, Uc, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
+                             el, V[1], S1, E, g, out_max, out_std, out_ok, mi, r)
+            if k < k_max:
+                _end_frame_error(Uc, e_known, eps)
+
+
+@njit(cache=True, fastmath=False)
+def _run_serial(tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+                gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0,
+                Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok):
+    for r in range(tT.shape[0]):
+        _rotor(r, tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+               gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0,
+               Mt[0], A[0], U0[0], U[0], Q[0], V[0], el[0], Ab[0], g[0],
+               out_max, out_std, out_ok)
+
+
+@njit(cache=True, fastmath=False, parallel=True)
+def _run_parallel(tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+                  gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0,
+                  Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, chunk):
+    N = tT.shape[0]
+    n_chunks = Mt.shape[0]
+    for c in prange(n_chunks):
+        lo = c * chunk
+        hi = min(N, lo + chunk)
+        for r in range(lo, hi):
+            _rotor(r, tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+                   gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0,
+                   Mt[c], A[c], U0[c], U[c], Q[c], V[c], el[c], Ab[c], g[c],
+                   out_max, out_std, out_ok)
+
+
+# --------------------------------------------------------------------------- public
+
+
+def simulate_dockings_numba(
+    rig: Rig,
+    scenario,
+    modes: Sequence[Mode | str],
+    comp: Compensation,
+    options,
+    tT,
+    dq,
+    *,
+    parallel: bool = False,
+):
+    """Compiled twin of :func:`tolerance.simulation.simulate_dockings`.
+
+    Same arguments and return value (``{mode name: (max (N,), std (N,), in_limits
+    (N,) bool)}``). ``parallel=True`` spreads rotors over numba's threads; results are
+    bit-identical to the serial loop.
+
+    Raises
+    ------
+    NotImplementedError
+        ``options.pose_error`` is not ``"first_order"``, or the rig has no closed-form
+        inverse kinematics (use the NumPy engine then).
+    """
+    if options.pose_error != "first_order":
+        raise NotImplementedError(
+            f"the numba engine implements pose_error='first_order' only; got {options.pose_error!r}"
+        )
+    if options.gap not in _GAP_KINDS:
+        raise ValueError(f"gap kind must be one of {tuple(_GAP_KINDS)}; got {options.gap!r}")
+    chain = rig.chain
+    n = chain.n_links
+    if n != 6 or not rig._closed_form_ok:
+        raise NotImplementedError(
+            "the numba engine needs a 6-joint chain with the closed-form inverse kinematics"
+        )
+    modes = [parse_mode(m) if isinstance(m, str) else m for m in modes]
+    tT = np.ascontiguousarray(tT, dtype=np.float64)
+    dq = np.ascontiguousarray(dq, dtype=np.float64)
+    if tT.ndim != 3 or tT.shape[1:] != (4, 4):
+        raise ValueError(f"tT must have shape (N, 4, 4); got {tT.shape}")
+    N = tT.shape[0]
+    if dq.shape != (N, n):
+        raise ValueError(f"dq must have shape ({N}, {n}); got {dq.shape}")
+
+    nominal = np.ascontiguousarray(chain.nominal, dtype=np.float64)
+    slots = np.ascontiguousarray(chain.joint_slots, dtype=np.int64)
+    mcols = np.ascontiguousarray(chain.D[np.arange(n), :, chain.joint_slots])
+    e_known = np.ascontiguousarray(link_differentials(rig, comp.known_static(rig)))
+    e_static = np.ascontiguousarray(link_differentials(rig, rig.static_errors))
+    k = _closed_form_constants(chain)
+    ikc = np.array([k[name] for name in ("a1", "a2", "a3", "a4", "d5", "d6", "o1", "o2", "o4")],
+                   dtype=np.float64)
+    Rh = np.ascontiguousarray(_R_HOME, dtype=np.float64)
+    limits = np.ascontiguousarray(rig.limits, dtype=np.float64)
+    pts = np.ascontiguousarray(scenario.circle.points(), dtype=np.float64)
+
+    n_modes = len(modes)
+    mode_kind = np.array(
+        [{"none": _MODE_NONE, "I": _MODE_I, "II": _MODE_II}[m.method] for m in modes], dtype=np.int64
+    )
+    mode_iter = np.array([m.iterations if m.method == "II" else 0 for m in modes], dtype=np.int64)
+    k_max = int(max((m.iterations for m in modes if m.method == "II"), default=0))
+    need_eps0 = any(m.method != "none" for m in modes)
+
+    out_max = np.empty((n_modes, N))
+    out_std = np.empty((n_modes, N))
+    out_ok = np.empty((n_modes, N), dtype=np.bool_)
+    if n_modes and N:
+        chunk = _PAR_CHUNK if parallel else max(N, 1)
+        w = -(-N // chunk)  # one set of work arrays per chunk
+        work = (
+            np.empty((w, _N_MATS, 4, 4)),
+            np.empty((w, n, 4, 4)),
+            np.empty((w, n, 4, 4)),
+            np.empty((w, n, 4, 4)),
+            np.empty((w, 2, n)),
+            np.empty((w, _N_VECS, 6)),
+            np.empty((w, n, 6)),
+            np.empty((w, 6, n + 1)),
+            np.empty((w, pts.shape[0])),
+        )
+        args = (tT, dq, nominal, slots, mcols, e_known, e_static, ikc, Rh, limits, pts,
+                _GAP_KINDS[options.gap], mode_kind, mode_iter, float(comp.kappa), float(comp.lam),
+                k_max, need_eps0) + work + (out_max, out_std, out_ok)
+        if parallel:
+            _run_parallel(*args, chunk)
+        else:
+            _run_serial(*args)
+    return {m.name: (out_max[i], out_std[i], out_ok[i]) for i, m in enumerate(modes)}

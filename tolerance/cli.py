@@ -1,0 +1,120 @@
+"""Command line: ``tolerance run STUDY [-o DIR] [--samples N] [--seed S]``.
+
+Exit status: 0 success; 1 an error in a study, data file or output folder (one
+``error:`` line, no traceback unless ``--debug``); 2 a command-line usage error;
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import ToleranceError
+
+__all__ = ["main"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1; got {value}")
+    return value
+
+
+def _samples(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be ≥ 2 (statistics need two rotors); got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number; got {text!r}") from None
+    if not 0 <= value <= 2**63 - 1:
+        raise argparse.ArgumentTypeError(f"must be in 0..2**63-1; got {value}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="tolerance",
+        description="Statistical tolerance analysis of multi-DOF docking equipment.",
+    )
+    p.add_argument("--version", action="version", version=f"tolerance {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    r = sub.add_parser("run", help="run a Monte Carlo docking study", description="Run a Monte Carlo docking-accuracy study and write its results folder.")
+    r.add_argument("study", type=Path, help="study file (TOML)")
+    r.add_argument("-o", "--output", type=Path, metavar="DIR", help="results folder (default runs/<study>-<UTC time>)")
+    r.add_argument("--samples", type=_samples, metavar="N", help="number of rotors (overrides the study)")
+    r.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
+    r.add_argument("--force", action="store_true", help="replace an existing results folder")
+    r.add_argument("--workers", type=_positive_int, default=1, metavar="W", help="worker processes (numbers do not change)")
+    r.add_argument("--chunk-size", type=_positive_int, metavar="R", help="rotors per chunk (memory bound; numbers do not change)")
+    r.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto", help="computation engine (default auto)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+    r.add_argument("-q", "--quiet", action="store_true", help="print only the results folder")
+    r.set_defaults(func=_cmd_run)
+    return p
+
+
+def _cmd_run(args) -> int:
+    from .io import check_output_dir, write_run
+    from .run import run_study
+    from .study import load_study
+
+    study = load_study(args.study)
+    out = args.output
+    if out is None:
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        out = Path("runs") / f"{study.name}-{stamp}"
+    check_output_dir(out, force=args.force)  # before any work is done
+    progress = args.progress
+    if progress is None:
+        progress = sys.stderr.isatty() and not args.quiet
+    result = run_study(
+        study, samples=args.samples, seed=args.seed, chunk_size=args.chunk_size,
+        workers=args.workers, engine=args.engine, progress=progress,
+    )
+    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+    write_run(result, out, force=args.force)
+    if args.quiet:
+        print(out)
+    else:
+        print(result.summary())
+        print(f"\nresults written to {out}/ (wall time {result.provenance['wall_time_s']:.2f} s, seed {result.seed})")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ToleranceError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted; nothing was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,233 @@
+"""Study files: strict TOML schema → validated, resolved :class:`Study`.
+
+The format is documented in ``docs/study-files.md``. Every error names the file,
+the field and the value (:class:`~tolerance.errors.StudyFileError`).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import secrets
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from . import _schema
+from ._schema import Strict
+from .compensation import Compensation, Mode, parse_mode
+from .docking import MeasuringCircle
+from .errors import StudyFileError
+from .rig import Rig, load_rig
+from .simulation import RNG_BLOCK, ModelOptions, Scenario
+
+__all__ = ["Study", "load_study", "study_from_dict", "MAX_SEED"]
+
+#: Seeds are stored in TOML (signed 64-bit integers).
+MAX_SEED = 2**63 - 1
+
+
+# --------------------------------------------------------------------------- schema
+
+
+class _StudyMeta(Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    title: str = ""
+    description: str = ""
+    rig: str = Field(min_length=1)
+    samples: int = Field(default=100_000, ge=2)
+    seed: int | None = Field(default=None, ge=0, le=MAX_SEED)
+    threshold_mm: float = Field(default=0.08, gt=0)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+    upper_limit: Literal["percentile", "normal"] = "percentile"
+
+
+class _Scatter(Strict):
+    sigma_position_mm: float = Field(ge=0)
+    sigma_tilt_deg: float = Field(ge=0)
+    sigma_roll_deg: float = Field(ge=0)
+
+
+class _Circle(Strict):
+    radius_mm: float = Field(gt=0)
+    points: int = Field(ge=2)
+    phase_deg: float = 0.0
+
+
+class _Scenario(Strict):
+    nominal_joints: dict[str, float]
+    standoff_mm: float = 0.0
+    fixed_part_scatter: _Scatter
+    measuring_circle: _Circle
+
+
+class _Model(Strict):
+    gap: Literal["axial", "distance"] = "axial"
+    pose_error: Literal["first_order", "exact"] = "first_order"
+
+
+class _Errors(Strict):
+    static_scale: float = Field(default=1.0, ge=0)
+
+
+class _Compensation(Strict):
+    modes: list[str] = Field(default=["none", "I", "II-1", "II-2", "II-3"], min_length=1)
+    kappa: float = 1.0
+    lambda_: float = Field(default=1.0, alias="lambda")
+    exclude_beta: bool = False
+
+    @field_validator("modes")
+    @classmethod
+    def _modes(cls, v):
+        for name in v:
+            parse_mode(name)
+        if len(set(v)) != len(v):
+            raise ValueError("modes must not repeat")
+        return v
+
+
+class _Output(Strict):
+    samples_format: Literal["parquet", "csv", "none"] = "parquet"
+    chunk_size: int = Field(default=4 * RNG_BLOCK, ge=1)
+
+
+class _StudyFile(Strict):
+    study: _StudyMeta
+    scenario: _Scenario
+    model: _Model = _Model()
+    errors: _Errors = _Errors()
+    compensation: _Compensation = _Compensation()
+    output: _Output = _Output()
+
+
+# --------------------------------------------------------------------------- model
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    """A validated, resolved study: everything a run needs, in internal units."""
+
+    name: str
+    title: str
+    description: str
+    rig: Rig  #: the rig with the study's static-error scale applied
+    scenario: Scenario
+    modes: tuple[Mode, ...]
+    compensation: Compensation
+    options: ModelOptions
+    samples: int
+    seed: int | None
+    threshold: float  #: mm
+    confidence: float
+    upper: str
+    samples_format: str
+    chunk_size: int
+    static_scale: float
+    path: str | None = None
+    sha256: str | None = None
+    raw: dict = field(default_factory=dict, repr=False)  #: the file's contents
+
+    def with_overrides(self, *, samples: int | None = None, seed: int | None = None) -> "Study":
+        """A copy with ``samples`` and/or ``seed`` replaced (command-line overrides)."""
+        if samples is not None and samples < 2:
+            raise StudyFileError(self.path or "<study>", "samples", f"must be at least 2; got {samples}")
+        if seed is not None and not 0 <= seed <= MAX_SEED:
+            raise StudyFileError(self.path or "<study>", "seed", f"must be in 0..2**63-1; got {seed}")
+        return replace(
+            self,
+            samples=self.samples if samples is None else int(samples),
+            seed=self.seed if seed is None else int(seed),
+        )
+
+    def resolved_seed(self) -> tuple["Study", str]:
+        """Fill in a seed if none was given; returns (study, where the seed came from)."""
+        if self.seed is not None:
+            return self, "study"
+        return replace(self, seed=secrets.randbits(63)), "drawn"
+
+    def resolved_dict(self, rig_path: str | None = None) -> dict:
+        """The study file's contents with the values this run used filled in."""
+        data = copy.deepcopy(self.raw)
+        data["study"]["samples"] = self.samples
+        if self.seed is not None:
+            data["study"]["seed"] = self.seed
+        if rig_path is not None:
+            data["study"]["rig"] = rig_path
+        return data
+
+
+def load_study(path) -> Study:
+    """Read and validate a study file."""
+    path = Path(path)
+    raw = _schema.read_toml(path)
+    study = study_from_dict(raw, base_dir=path.parent, path=path)
+    return replace(study, sha256=hashlib.sha256(path.read_bytes()).hexdigest())
+
+
+def study_from_dict(data: dict, *, base_dir=".", path=None) -> Study:
+    """Validate study contents given as a dict (as read from TOML)."""
+    where = Path(path) if path is not None else Path("<study>")
+    spec: _StudyFile = _schema.validate(_StudyFile, data, where)
+    rig_path = Path(spec.study.rig)
+    if not rig_path.is_absolute():
+        rig_path = Path(base_dir) / rig_path
+    if not rig_path.is_file():
+        raise StudyFileError(where, "study.rig", f'rig file not found ({rig_path}); got "{spec.study.rig}"')
+    rig = load_rig(rig_path)
+
+    # nominal joints: one <joint>_<unit> key per rig joint
+    q = np.full(rig.chain.n_links, np.nan)
+    for key, value in spec.scenario.nominal_joints.items():
+        fpath = f"scenario.nominal_joints.{key}"
+        try:
+            joint, unit = _schema.split_unit(key)
+        except ValueError as exc:
+            raise StudyFileError(where, fpath, str(exc)) from None
+        if joint not in rig.joint_names:
+            raise StudyFileError(where, fpath, f"rig {rig.name!r} has no joint {joint!r} (joints: {', '.join(rig.joint_names)})")
+        j = rig.joint_index(joint)
+        kind = "length" if rig.joint_units[j] == "mm" else "angle"
+        try:
+            q[j] = _schema.to_internal(value, unit, kind, key)
+        except ValueError as exc:
+            raise StudyFileError(where, fpath, f"{exc}; got {value}") from None
+    missing = [rig.joint_names[j] for j in np.flatnonzero(np.isnan(q))]
+    if missing:
+        raise StudyFileError(where, "scenario.nominal_joints", f"missing joint(s) {', '.join(missing)}")
+    if not rig.within_limits(q):
+        raise StudyFileError(where, "scenario.nominal_joints", "nominal configuration is outside the rig's joint limits")
+
+    sc, circ = spec.scenario.fixed_part_scatter, spec.scenario.measuring_circle
+    scenario = Scenario(
+        nominal_q=q,
+        sigma_position=sc.sigma_position_mm,
+        sigma_tilt=math.radians(sc.sigma_tilt_deg),
+        sigma_roll=math.radians(sc.sigma_roll_deg),
+        circle=MeasuringCircle(circ.radius_mm, circ.points, math.radians(circ.phase_deg)),
+        standoff=spec.scenario.standoff_mm,
+    )
+    comp = spec.compensation
+    return Study(
+        name=spec.study.name,
+        title=spec.study.title or spec.study.name,
+        description=spec.study.description,
+        rig=rig.scaled(spec.errors.static_scale),
+        scenario=scenario,
+        modes=tuple(parse_mode(m) for m in comp.modes),
+        compensation=Compensation(kappa=comp.kappa, lam=comp.lambda_, exclude_beta=comp.exclude_beta),
+        options=ModelOptions(gap=spec.model.gap, pose_error=spec.model.pose_error),
+        samples=spec.study.samples,
+        seed=spec.study.seed,
+        threshold=spec.study.threshold_mm,
+        confidence=spec.study.confidence,
+        upper=spec.study.upper_limit,
+        samples_format=spec.output.samples_format,
+        chunk_size=spec.output.chunk_size,
+        static_scale=spec.errors.static_scale,
+        path=str(path) if path is not None else None,
+        raw=copy.deepcopy(data),
+    )
