@@ -95,7 +95,8 @@ def validate(model: type[BaseModel], data: dict, path: Path, *, prefix: tuple = 
         else:
             msg = re.sub(r"^(Value error|Assertion failed), ", "", msg)
             msg = msg[0].lower() + msg[1:] if msg else msg
-        got = "" if kind == "missing" else f"; got {_describe(err.get('input'))}"
+        value = err.get("input")
+        got = "" if kind == "missing" or (isinstance(value, dict) and kind == "value_error") else f"; got {_describe(value)}"
         raise StudyFileError(path, field_path(loc) or None, msg + got) from None
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Discriminator, Field, Tag, model_validator
+from pydantic import Discriminator, Field, Tag
 
 from . import _schema
 from ._schema import Strict
@@ -40,19 +40,6 @@ class _LinkSpec(Strict):
     limits_mm: _Pair | None = None
     limits_deg: _Pair | None = None
     static_errors: dict[str, float] = {}
-
-    @model_validator(mode="after")
-    def _check(self):
-        want = "limits_mm" if self.type == "prismatic" else "limits_deg"
-        other = "limits_deg" if self.type == "prismatic" else "limits_mm"
-        if getattr(self, other) is not None:
-            raise ValueError(f"a {self.type} joint takes {want}, not {other}")
-        lim = getattr(self, want)
-        if lim is not None and not lim[0] < lim[1]:
-            raise ValueError(f"{want} must be [lower, upper] with lower < upper")
-        for key in self.static_errors:
-            _static_key(key, self.type)
-        return self
 
 
 def _static_key(key: str, joint_type: str) -> tuple[int, str, str]:
@@ -99,11 +86,6 @@ class _Precision(Strict):
         kind, factor = _schema.UNITS[unit]
         return value * factor, kind
 
-    @model_validator(mode="after")
-    def _one(self):
-        self.precision()
-        return self
-
 
 class _DirectDrive(_Precision):
     name: str = Field(min_length=1)
@@ -141,26 +123,6 @@ class _RigFile(Strict):
     links: list[_LinkSpec] = Field(min_length=1)
     drive_model: _DriveModelSpec = _DriveModelSpec()
     drives: list[_Drive] = []
-
-    @model_validator(mode="after")
-    def _joints(self):
-        names = [link.joint for link in self.links]
-        if len(set(names)) != len(names):
-            raise ValueError(f"links[].joint names must be unique; got {names}")
-        driven: dict[str, str] = {}
-        for drive in self.drives:
-            targets = (
-                [drive.joint]
-                if isinstance(drive, _DirectDrive)
-                else [drive.translation_joint, drive.pitch_joint]
-            )
-            for t in targets:
-                if t not in names:
-                    raise ValueError(f"drive {drive.name!r} names joint {t!r}, which is not in links[].joint {names}")
-                if t in driven:
-                    raise ValueError(f"joint {t!r} is driven by both {driven[t]!r} and {drive.name!r}")
-                driven[t] = drive.name
-        return self
 
 
 # --------------------------------------------------------------------------- model
@@ -322,11 +284,48 @@ def _ik_newton(chain: Chain, T, *, q0=None, tol=1e-12, max_iter=50):
 # --------------------------------------------------------------------------- loader
 
 
+def _check_rig(spec: _RigFile, path: Path) -> None:
+    """Rules that span fields; each error names its field."""
+    names = [link.joint for link in spec.links]
+    for i, link in enumerate(spec.links):
+        where = f"links[{i}]"
+        if names.index(link.joint) != i:
+            raise StudyFileError(path, f"{where}.joint", f'joint names must be unique; got "{link.joint}" twice')
+        want = "limits_mm" if link.type == "prismatic" else "limits_deg"
+        other = "limits_deg" if link.type == "prismatic" else "limits_mm"
+        if getattr(link, other) is not None:
+            raise StudyFileError(path, f"{where}.{other}", f"a {link.type} joint takes {want}, not {other}")
+        lim = getattr(link, want)
+        if lim is not None and not lim[0] < lim[1]:
+            raise StudyFileError(path, f"{where}.{want}", f"must be [lower, upper] with lower < upper; got {lim}")
+        for key, value in link.static_errors.items():
+            try:
+                _static_key(key, link.type)
+            except ValueError as exc:
+                raise StudyFileError(path, f"{where}.static_errors.{key}", f"{exc}; got {value}") from None
+    driven: dict[str, str] = {}
+    for d_i, drive in enumerate(spec.drives):
+        where = f"drives[{d_i}]"
+        try:
+            drive.precision()
+        except ValueError as exc:
+            raise StudyFileError(path, where, str(exc)) from None
+        keys = ["joint"] if isinstance(drive, _DirectDrive) else ["translation_joint", "pitch_joint"]
+        for key in keys:
+            target = getattr(drive, key)
+            if target not in names:
+                raise StudyFileError(path, f"{where}.{key}", f'no link has joint "{target}" (joints: {", ".join(names)})')
+            if target in driven:
+                raise StudyFileError(path, f"{where}.{key}", f'joint "{target}" is already driven by drive "{driven[target]}"')
+            driven[target] = drive.name
+
+
 def load_rig(path) -> Rig:
     """Read and validate a rig file (``data/rigs/*.toml``)."""
     path = Path(path)
     raw = _schema.read_toml(path)
     spec: _RigFile = _schema.validate(_RigFile, raw, path)
+    _check_rig(spec, path)
     n = len(spec.links)
     nominal = np.zeros((n, 5))
     static = np.zeros(5 * n)

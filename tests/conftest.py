@@ -1,0 +1,30 @@
+"""Shared fixtures: the paper rig, its nominal configuration and scenario."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tolerance.rig import load_rig
+from tolerance.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+RIG_FILE = ROOT / "data" / "rigs" / "zhou2022.toml"
+STUDY_FILE = ROOT / "studies" / "zhou2022.toml"
+Q_NOM = np.array([500.0, 600.0, 0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="session")
+def rig():
+    """The paper rig at static-error scale 1.00 (the spec's check values use it)."""
+    return load_rig(RIG_FILE)
+
+
+@pytest.fixture(scope="session")
+def paper_study():
+    return load_study(STUDY_FILE)
+
+
+@pytest.fixture(scope="session")
+def scenario(paper_study):
+    return paper_study.scenario

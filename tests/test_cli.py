@@ -1,0 +1,125 @@
+"""End-to-end runs through the command line, in-process via main([...])."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tolerance import run_study
+from tolerance.cli import main
+
+from .conftest import STUDY_FILE
+
+KEYS = {"mean", "mean_ci", "std", "skewness", "excess_kurtosis", "p2_5", "p50", "p97_5", "upper_95",
+        "decline_mean_pct", "decline_upper_pct"}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "small"
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "3000", "--seed", "7", "--no-progress"]) == 0
+    return out
+
+
+def test_run_writes_results_folder(run_dir, capsys):
+    names = sorted(p.name for p in run_dir.iterdir())
+    assert names == ["provenance.json", "results.json", "rig.toml", "samples.parquet", "study.toml"]
+    res = json.loads((run_dir / "results.json").read_text())
+    assert res["samples"] == 3000 and res["seed"] == 7 and res["threshold_mm"] == 0.08
+    assert list(res["modes"]) == ["none", "I", "II-1", "II-2", "II-3"]
+    for mode, entry in res["modes"].items():
+        for index in ("max_gap_mm", "std_gap_mm"):
+            assert KEYS <= set(entry[index]), (mode, index)
+        assert 0 <= entry["qualified_rate"] <= 1
+        lo, hi = entry["qualified_rate_ci"]
+        assert lo <= entry["qualified_rate"] <= hi
+    assert res["modes"]["none"]["max_gap_mm"]["decline_mean_pct"] is None
+    prov = res["provenance"]
+    assert prov["seed"] == 7 and prov["seed_source"] == "override" and prov["samples"] == 3000
+    assert len(prov["study_sha256"]) == 64 and prov["versions"]["numpy"]
+    assert prov["wall_time_s"] > 0
+
+
+def test_samples_file_matches_results(run_dir):
+    res = json.loads((run_dir / "results.json").read_text())
+    frame = pd.read_parquet(run_dir / "samples.parquet")
+    assert len(frame) == 3000
+    for mode, entry in res["modes"].items():
+        x = frame[f"{mode}.max_gap_mm"].to_numpy()
+        assert x.mean() == pytest.approx(entry["max_gap_mm"]["mean"], rel=1e-12)
+        assert np.mean(x <= 0.08) == entry["qualified_rate"]
+        assert frame[f"{mode}.std_gap_mm"].mean() == pytest.approx(entry["std_gap_mm"]["mean"], rel=1e-12)
+
+
+def test_same_seed_same_numbers_and_resolved_study_reproduces(run_dir, tmp_path):
+    res = json.loads((run_dir / "results.json").read_text())
+    again = run_study(STUDY_FILE, samples=3000, seed=7)
+    assert again.to_dict()["modes"] == res["modes"]
+    # the run folder's own study.toml (with its copy of the rig) re-runs the same numbers
+    assert main(["run", str(run_dir / "study.toml"), "-o", str(tmp_path / "rerun"), "--no-progress"]) == 0
+    rerun = json.loads((tmp_path / "rerun" / "results.json").read_text())
+    assert rerun["modes"] == res["modes"]
+    assert rerun["provenance"]["seed_source"] == "study"
+
+
+def test_existing_folder_is_not_overwritten(run_dir, capsys):
+    before = (run_dir / "results.json").read_bytes()
+    assert main(["run", str(STUDY_FILE), "-o", str(run_dir), "--samples", "500", "--seed", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--force" in err and "Traceback" not in err
+    assert (run_dir / "results.json").read_bytes() == before
+
+
+def test_force_replaces_folder(tmp_path):
+    out = tmp_path / "r"
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--seed", "1", "-q"]) == 0
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "400", "--seed", "2", "-q", "--force"]) == 0
+    assert json.loads((out / "results.json").read_text())["samples"] == 400
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temporary folders left
+
+
+def test_printed_table(tmp_path, capsys):
+    assert main(["run", str(STUDY_FILE), "-o", str(tmp_path / "t"), "--samples", "2000", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    res = json.loads((tmp_path / "t" / "results.json").read_text())
+    for mode, entry in res["modes"].items():
+        row = next(line for line in out.splitlines() if line.startswith(mode + " "))
+        assert f"{entry['max_gap_mm']['mean']:.4f}" in row
+        assert f"{100 * entry['qualified_rate']:.1f}" in row
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", str(STUDY_FILE), "--samples", "0"],
+    ["run", str(STUDY_FILE), "--samples", "many"],
+    ["run", str(STUDY_FILE), "--seed", "-1"],
+    ["run"],
+    ["frobnicate"],
+    [],
+])
+def test_usage_errors_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+
+
+def test_python_dash_m(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "tolerance", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("tolerance ")
+
+
+def test_csv_samples_and_frame(tmp_path):
+    text = STUDY_FILE.read_text().replace('samples_format = "parquet"', 'samples_format = "csv"')
+    text = text.replace('rig = "../data/rigs/zhou2022.toml"', f'rig = "{STUDY_FILE.parent.parent / "data/rigs/zhou2022.toml"}"')
+    study = tmp_path / "s.toml"
+    study.write_text(text)
+    assert main(["run", str(study), "-o", str(tmp_path / "c"), "--samples", "250", "--seed", "4", "-q"]) == 0
+    frame = pd.read_csv(tmp_path / "c" / "samples.csv")
+    assert list(frame.columns[:3]) == ["rotor", "none.max_gap_mm", "none.std_gap_mm"]
+    result = run_study(study, samples=250, seed=4)
+    df = result.to_frame()
+    assert list(df.index) == ["none", "I", "II-1", "II-2", "II-3"]
+    assert df.loc["II-2", ("max_gap_mm", "mean")] == pytest.approx(frame["II-2.max_gap_mm"].mean(), rel=1e-8)
+    assert df.loc["I", ("qualified", "rate")] == result.statistics["I"].qualified_rate
