@@ -1,0 +1,76 @@
+"""The compiled (numba) engine against the NumPy engine it mirrors."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from tolerance._numba_engine import simulate_dockings_numba  # noqa: E402
+from tolerance.compensation import Compensation, parse_mode  # noqa: E402
+from tolerance.simulation import (  # noqa: E402
+    ModelOptions,
+    block_normals,
+    monte_carlo,
+    motion_errors,
+    resolve_engine,
+    simulate_dockings,
+    targets,
+)
+
+MODES = tuple(parse_mode(m) for m in ("none", "I", "II-1", "II-2", "II-3"))
+
+
+def _inputs(rig, scenario, n=600, seed=7):
+    z = block_normals(seed, 0, n, 6 + len(rig.drives.sources))
+    return targets(rig, scenario, z[:, :6]), motion_errors(rig, z[:, 6:])
+
+
+@pytest.mark.parametrize("gap", ["axial", "distance"])
+@pytest.mark.parametrize("comp", [Compensation(0.73, 0.60), Compensation(1.0, 1.0)], ids=["calibrated", "principled"])
+def test_numba_agrees_with_numpy(rig, scenario, gap, comp):
+    tT, dq = _inputs(rig, scenario)
+    opts = ModelOptions(gap=gap)
+    ref = simulate_dockings(rig, scenario, MODES, comp, opts, tT, dq)
+    got = simulate_dockings_numba(rig, scenario, MODES, comp, opts, tT, dq)
+    assert set(got) == set(ref)
+    for mode in ref:
+        np.testing.assert_allclose(got[mode][0], ref[mode][0], rtol=0, atol=1e-12, err_msg=f"{mode} max")
+        np.testing.assert_allclose(got[mode][1], ref[mode][1], rtol=0, atol=1e-12, err_msg=f"{mode} std")
+        np.testing.assert_array_equal(got[mode][2], ref[mode][2], err_msg=f"{mode} in_limits")
+
+
+def test_parallel_kernel_is_bit_identical_to_serial(rig, scenario):
+    tT, dq = _inputs(rig, scenario, n=1000)
+    comp = Compensation(0.73, 0.60)
+    a = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(), tT, dq)
+    b = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(), tT, dq, parallel=True)
+    for mode in a:
+        for x, y in zip(a[mode], b[mode]):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_mode_subset_and_order_do_not_change_a_mode(rig, scenario):
+    """II-2 alone equals II-2 computed beside the other modes."""
+    tT, dq = _inputs(rig, scenario, n=200)
+    comp = Compensation(0.73, 0.60)
+    full = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(), tT, dq)
+    alone = simulate_dockings_numba(rig, scenario, [parse_mode("II-2")], comp, ModelOptions(), tT, dq)
+    np.testing.assert_array_equal(alone["II-2"][0], full["II-2"][0])
+
+
+def test_exact_chain_is_left_to_numpy(rig, scenario):
+    tT, dq = _inputs(rig, scenario, n=5)
+    with pytest.raises(NotImplementedError):
+        simulate_dockings_numba(rig, scenario, MODES, Compensation(), ModelOptions(pose_error="exact"), tT, dq)
+    assert resolve_engine(ModelOptions(pose_error="exact"), "auto") == "numpy"
+    assert resolve_engine(ModelOptions(), "auto") == "numba"
+
+
+def test_monte_carlo_engines_agree(rig, scenario):
+    comp = Compensation(0.73, 0.60)
+    kw = dict(samples=3000, seed=11)
+    a = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), engine="numpy", **kw)
+    b = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), engine="numba", chunk_size=1000, **kw)
+    for mode in a:
+        np.testing.assert_allclose(b[mode]["max"], a[mode]["max"], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(b[mode]["in_limits"], a[mode]["in_limits"])
