@@ -20,7 +20,8 @@ KEYS = {"mean", "mean_ci", "std", "skewness", "excess_kurtosis", "p2_5", "p50", 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "small"
-    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "3000", "--seed", "7", "--no-progress"]) == 0
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "3000", "--seed", "7", "--no-progress",
+                 "--no-report"]) == 0
     return out
 
 
@@ -59,7 +60,7 @@ def test_same_seed_same_numbers_and_resolved_study_reproduces(run_dir, tmp_path)
     again = run_study(STUDY_FILE, samples=3000, seed=7)
     assert again.to_dict()["modes"] == res["modes"]
     # the run folder's own study.toml (with its copy of the rig) re-runs the same numbers
-    assert main(["run", str(run_dir / "study.toml"), "-o", str(tmp_path / "rerun"), "--no-progress"]) == 0
+    assert main(["run", str(run_dir / "study.toml"), "-o", str(tmp_path / "rerun"), "--no-progress", "--no-report"]) == 0
     rerun = json.loads((tmp_path / "rerun" / "results.json").read_text())
     assert rerun["modes"] == res["modes"]
     assert rerun["provenance"]["seed_source"] == "study"
@@ -75,14 +76,14 @@ def test_existing_folder_is_not_overwritten(run_dir, capsys):
 
 def test_force_replaces_folder(tmp_path):
     out = tmp_path / "r"
-    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--seed", "1", "-q"]) == 0
-    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "400", "--seed", "2", "-q", "--force"]) == 0
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--seed", "1", "-q", "--no-report"]) == 0
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "400", "--seed", "2", "-q", "--force", "--no-report"]) == 0
     assert json.loads((out / "results.json").read_text())["samples"] == 400
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temporary folders left
 
 
 def test_printed_table(tmp_path, capsys):
-    assert main(["run", str(STUDY_FILE), "-o", str(tmp_path / "t"), "--samples", "2000", "--seed", "3"]) == 0
+    assert main(["run", str(STUDY_FILE), "-o", str(tmp_path / "t"), "--samples", "2000", "--seed", "3", "--no-report"]) == 0
     out = capsys.readouterr().out
     res = json.loads((tmp_path / "t" / "results.json").read_text())
     for mode, entry in res["modes"].items():

@@ -15,7 +15,8 @@ PAPER = Compensation(kappa=0.73, lam=0.60)
 PRINCIPLED = Compensation()
 
 
-def _deterministic(rig, scenario, comp, options=ModelOptions()):
+def _deterministic(rig, scenario, comp, options=None):
+    options = options or ModelOptions()
     tT = rig.forward(Q_NOM)[None]
     return simulate_dockings(rig, scenario, MODES, comp, options, tT, np.zeros((1, 6)))
 

@@ -45,7 +45,7 @@ def test_parallel_kernel_is_bit_identical_to_serial(rig, scenario):
     a = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(), tT, dq)
     b = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(), tT, dq, parallel=True)
     for mode in a:
-        for x, y in zip(a[mode], b[mode]):
+        for x, y in zip(a[mode], b[mode], strict=True):
             np.testing.assert_array_equal(x, y)
 
 

@@ -13,8 +13,17 @@ __version__ = "0.1.0"
 
 from .errors import DataFileError, OutputExistsError, StudyFileError, ToleranceError  # noqa: E402
 from .rig import Rig, load_rig  # noqa: E402
-from .run import StudyResult, run_study  # noqa: E402
 from .study import Study, load_study  # noqa: E402
+
+_LAZY = {"StudyResult": "run", "run_study": "run"}  # scipy.stats loads only when needed
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "__version__",

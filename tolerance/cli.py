@@ -67,9 +67,32 @@ def _parser() -> argparse.ArgumentParser:
     g = r.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+    r.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
     r.add_argument("-q", "--quiet", action="store_true", help="print only the results folder")
     r.set_defaults(func=_cmd_run)
+
+    rp = sub.add_parser(
+        "report", help="render the PDF report of a results folder",
+        description="Re-render the accuracy report of a results folder from its saved results (nothing is recomputed).",
+    )
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run'")
+    rp.add_argument("--html", action="store_true", help="also write report.html (figures in figures/)")
+    rp.add_argument("--no-pdf", dest="pdf", action="store_false", help="skip the PDF (with --html: HTML only)")
+    rp.set_defaults(func=_cmd_report)
     return p
+
+
+def _cmd_report(args) -> int:
+    from .report import write_report
+
+    if not args.pdf and not args.html:
+        print("error: nothing to write: --no-pdf without --html", file=sys.stderr)
+        return 2
+    written = write_report(args.run_dir, html=args.html, pdf=args.pdf)
+    for kind in ("pdf", "html"):
+        if kind in written:
+            print(written[kind])
+    return 0
 
 
 def _cmd_run(args) -> int:
@@ -80,7 +103,7 @@ def _cmd_run(args) -> int:
     study = load_study(args.study)
     out = args.output
     if out is None:
-        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{study.name}-{stamp}"
     check_output_dir(out, force=args.force)  # before any work is done
     progress = args.progress
@@ -91,7 +114,27 @@ def _cmd_run(args) -> int:
         workers=args.workers, engine=args.engine, progress=progress,
     )
     result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
-    write_run(result, out, force=args.force)
+    report_error = []
+
+    def report(tmp):
+        from .report import write_report
+
+        try:
+            write_report(tmp, shown_as=out)
+        except Exception as exc:  # the results must survive a failed report
+            if args.debug:
+                raise
+            report_error.append(f"{type(exc).__name__}: {exc}" if not isinstance(exc, ToleranceError) else str(exc))
+
+    write_run(result, out, force=args.force, extra_files=report if args.report else None)
+    if report_error:
+        print(result.summary() if not args.quiet else out)
+        print(
+            f"error: report not written ({report_error[0]}); the results are saved in {out}/; "
+            f"re-render with: tolerance report {out}",
+            file=sys.stderr,
+        )
+        return 1
     if args.quiet:
         print(out)
     else:

@@ -202,7 +202,7 @@ class Rig:
         """``link1.dtheta`` … ``link6.dbeta`` in parameter-vector order."""
         return [f"link{i + 1}.d{p}" for i in range(self.chain.n_links) for p in PARAMETERS]
 
-    def scaled(self, static_scale: float) -> "Rig":
+    def scaled(self, static_scale: float) -> Rig:
         """The same rig with its static errors multiplied by ``static_scale``."""
         return Rig(
             name=self.name,

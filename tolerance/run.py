@@ -102,7 +102,7 @@ class StudyResult:
         import pandas as pd
 
         rows, cols = [], None
-        for name, st in self.statistics.items():
+        for _name, st in self.statistics.items():
             row = {}
             for index in ("max_gap_mm", "std_gap_mm"):
                 for key, value in getattr(st, index).to_dict().items():
@@ -179,7 +179,7 @@ def run_study(
     chunk = int(chunk_size or study.chunk_size)
     used_engine = resolve_engine(study.options, engine)
 
-    started = _dt.datetime.now(_dt.timezone.utc)
+    started = _dt.datetime.now(_dt.UTC)
     t0 = time.perf_counter()
     bar = None
     if progress:

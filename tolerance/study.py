@@ -95,6 +95,11 @@ class _Output(Strict):
     chunk_size: int = Field(default=4 * RNG_BLOCK, ge=1)
 
 
+class _Report(Strict):
+    qualified_rate_target: float = Field(default=0.95, gt=0, le=1)
+    histogram_bins: int = Field(default=70, ge=5, le=500)
+
+
 class _StudyFile(Strict):
     study: _StudyMeta
     scenario: _Scenario
@@ -102,6 +107,7 @@ class _StudyFile(Strict):
     errors: _Errors = _Errors()
     compensation: _Compensation = _Compensation()
     output: _Output = _Output()
+    report: _Report = _Report()
 
 
 # --------------------------------------------------------------------------- model
@@ -127,11 +133,13 @@ class Study:
     samples_format: str
     chunk_size: int
     static_scale: float
+    qualified_rate_target: float = 0.95  #: fraction, for the report's conclusion
+    histogram_bins: int = 70
     path: str | None = None
     sha256: str | None = None
     raw: dict = field(default_factory=dict, repr=False)  #: the file's contents
 
-    def with_overrides(self, *, samples: int | None = None, seed: int | None = None) -> "Study":
+    def with_overrides(self, *, samples: int | None = None, seed: int | None = None) -> Study:
         """A copy with ``samples`` and/or ``seed`` replaced (command-line overrides)."""
         if samples is not None and samples < 2:
             raise StudyFileError(self.path or "<study>", "samples", f"must be at least 2; got {samples}")
@@ -143,7 +151,7 @@ class Study:
             seed=self.seed if seed is None else int(seed),
         )
 
-    def resolved_seed(self) -> tuple["Study", str]:
+    def resolved_seed(self) -> tuple[Study, str]:
         """Fill in a seed if none was given; returns (study, where the seed came from)."""
         if self.seed is not None:
             return self, "study"
@@ -228,6 +236,8 @@ def study_from_dict(data: dict, *, base_dir=".", path=None) -> Study:
         samples_format=spec.output.samples_format,
         chunk_size=spec.output.chunk_size,
         static_scale=spec.errors.static_scale,
+        qualified_rate_target=spec.report.qualified_rate_target,
+        histogram_bins=spec.report.histogram_bins,
         path=str(path) if path is not None else None,
         raw=copy.deepcopy(data),
     )

@@ -1,0 +1,113 @@
+"""Accuracy reports: PDF text against results.json, HTML without weasyprint, loud failures."""
+
+import hashlib
+import json
+import sys
+
+import pytest
+
+from tolerance import report as R
+from tolerance.cli import main
+
+from .conftest import STUDY_FILE
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "run"
+    args = ["run", str(STUDY_FILE), "-o", str(out), "--samples", "2000", "--seed", "3", "--no-progress"]
+    assert main(args) == 0
+    return out
+
+
+def _pdf_text(path):
+    pypdf = pytest.importorskip("pypdf")
+    return "\n".join(page.extract_text() for page in pypdf.PdfReader(path).pages)
+
+
+def test_run_writes_report_with_the_tables_numbers(run_dir):
+    pdf = run_dir / "report.pdf"
+    assert pdf.is_file() and pdf.read_bytes()[:5] == b"%PDF-"
+    assert {p.name for p in (run_dir / "figures").iterdir()} == {
+        "hist_max.svg", "hist_std.svg", "ecdf.svg", "qualified.svg", "decline.svg"}
+    text = _pdf_text(pdf)
+    res = json.loads((run_dir / "results.json").read_text())
+    assert res["study"]["name"] in text and res["study"]["title"].split(":")[0] in text
+    assert f"{res['samples']:,}" in text and str(res["seed"]) in text
+    for name, m in res["modes"].items():
+        for key in ("max_gap_mm", "std_gap_mm"):
+            s = m[key]
+            for value in (s["mean"], s["upper_95"], s["std"]):
+                assert f"{value:.4f}" in text, (name, key, value)
+            if s["decline_mean_pct"] is not None:
+                assert f"{s['decline_mean_pct']:.1f}" in text
+        assert f"{100 * m['qualified_rate']:.1f}" in text
+    assert res["provenance"]["study_sha256"][:32] in text.replace("\n", "")
+    assert "Page 1 of" in text
+
+
+def test_report_rerenders_without_touching_results(run_dir, capsys):
+    before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in run_dir.iterdir() if p.is_file()}
+    assert main(["report", str(run_dir), "--html"]) == 0
+    after = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in run_dir.iterdir() if p.is_file()}
+    for name in ("results.json", "provenance.json", "samples.parquet", "study.toml", "rig.toml"):
+        assert after[name] == before[name]
+    html = (run_dir / "report.html").read_text()
+    assert 'src="figures/hist_max.svg"' in html
+    assert str(run_dir / "report.pdf") in capsys.readouterr().out
+
+
+def test_html_renders_without_weasyprint(run_dir, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "weasyprint", None)  # import fails
+    out = R.write_report(run_dir, html=True, pdf=False, out_dir=tmp_path)
+    html = out["html"].read_text()
+    res = json.loads((run_dir / "results.json").read_text())
+    assert f"{res['modes']['II-2']['max_gap_mm']['mean']:.4f}" in html
+    assert "<img" in html and (tmp_path / "figures" / "ecdf.svg").read_text().startswith("<?xml")
+    with pytest.raises(R.ReportError, match="weasyprint"):
+        R.write_report(run_dir, pdf=True, out_dir=tmp_path)
+
+
+def test_template_missing_value_fails_loudly(tmp_path):
+    (tmp_path / "t.html.j2").write_text("<p>{{ study.name }} {{ not_given }}</p>")
+    with pytest.raises(R.ReportError, match="not_given"):
+        R.render_template("t.html.j2", {"study": {"name": "x"}}, folder=tmp_path)
+    (tmp_path / "u.html.j2").write_text("<p>{{ study.nope }}</p>")
+    with pytest.raises(R.ReportError, match="nope"):
+        R.render_template("u.html.j2", {"study": {"name": "x"}}, folder=tmp_path)
+
+
+def test_missing_result_value_fails_loudly(run_dir):
+    run = R.load_run(run_dir)
+    run.results["modes"]["I"]["max_gap_mm"]["mean"] = None
+    with pytest.raises(R.ReportError, match=r"modes\.I\.max_gap_mm\.mean"):
+        R.build_context(run)
+
+
+def test_report_of_a_non_run_folder_is_a_clean_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "results.json" in err and "Traceback" not in err
+    assert main(["report", str(tmp_path / "nope")]) == 1
+
+
+def test_no_report_flag_and_conclusion(tmp_path, run_dir):
+    out = tmp_path / "r"
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--no-progress", "--no-report", "-q"]) == 0
+    assert not (out / "report.pdf").exists() and not (out / "figures").exists()
+    ctx = R.build_context(R.load_run(run_dir))
+    lines = " ".join(ctx["conclusion"])
+    assert "Best mode:" in lines and "target of 97 %" in lines
+    assert "does not meet" in lines  # uncompensated docking is far below 97 %
+
+
+def test_failed_report_keeps_the_results(tmp_path, monkeypatch, capsys):
+    def broken(*a, **k):
+        raise R.ReportError("report template accuracy.html.j2: 'x' is undefined")
+
+    monkeypatch.setattr(R, "write_report", broken)
+    out = tmp_path / "r"
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--no-progress", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "report not written" in err and f"tolerance report {out}" in err
+    assert (out / "results.json").is_file() and not (out / "report.pdf").exists()

@@ -1,0 +1,187 @@
+"""Figures of a Monte Carlo run, built without pyplot's global state.
+
+Each function returns a :class:`matplotlib.figure.Figure`; :func:`to_svg` turns it
+into SVG text for the report. Inputs are the saved results (``results.json`` as a
+dict) and per-rotor samples, so a report re-renders from a run folder without
+recomputing anything.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+__all__ = ["histograms", "ecdf", "qualified_rates", "decline_rates", "to_svg"]
+
+_COLORS = ["#4d4d4d", "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2"]
+_INDEX = {"max": ("max_gap_mm", "max(Δ)"), "std": ("std_gap_mm", "σ(Δ)")}
+
+
+def _figure(width_mm: float, height_mm: float):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width_mm / 25.4, height_mm / 25.4))
+
+
+def _grid(fig, nrow: int = 1, ncol: int = 1, *, left=14.0, right=4.0, bottom=11.0, top=7.0, wgap=16.0, hgap=15.0):
+    """Axes on a fixed grid with margins and gaps in mm (a fixed layout: fast and the
+    same in every report, unlike a layout engine run at each draw)."""
+    w, h = (v * 25.4 for v in fig.get_size_inches())
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+        wspace=wgap / ((w - left - right - (ncol - 1) * wgap) / ncol) if ncol > 1 else 0.0,
+        hspace=hgap / ((h - top - bottom - (nrow - 1) * hgap) / nrow) if nrow > 1 else 0.0,
+    )
+    return axes
+
+
+def _style(ax, numeric_x: bool = True):
+    from matplotlib.ticker import MaxNLocator
+
+    if numeric_x:  # fewer ticks: legible at print size, and faster to draw
+        ax.xaxis.set_major_locator(MaxNLocator(7))
+    ax.yaxis.set_major_locator(MaxNLocator(6))
+    ax.grid(True, color="0.88", linewidth=0.5)
+    ax.set_axisbelow(True)
+    ax.tick_params(labelsize=7)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
+def to_svg(fig) -> str:
+    """SVG text of a figure (vector graphics; text stays text, in DejaVu Sans, so the
+    PDF renderer sets it with the report's own font and the SVG stays small)."""
+    from matplotlib import rcParams
+
+    buf = io.StringIO()
+    with _rc({"svg.fonttype": "none", "svg.hashsalt": "tolerance"}, rcParams):
+        fig.savefig(buf, format="svg", metadata={"Date": None})
+    return buf.getvalue()
+
+
+class _rc:
+    def __init__(self, values, params):
+        self.values, self.params, self.saved = values, params, {}
+
+    def __enter__(self):
+        self.saved = {k: self.params[k] for k in self.values}
+        self.params.update(self.values)
+
+    def __exit__(self, *exc):
+        self.params.update(self.saved)
+
+
+def histograms(results: dict, samples: dict, index: str = "max", bins: int = 70):
+    """Histogram per mode with a fitted normal and the threshold (paper Fig. 7).
+
+    ``samples`` maps mode → 1-D array of the index (``max`` or ``std``), mm.
+    """
+    key, label = _INDEX[index]
+    modes = list(results["modes"])
+    ncol = 2 if len(modes) > 1 else 1
+    nrow = -(-len(modes) // ncol)
+    fig = _figure(170, 50 * nrow)
+    axes = _grid(fig, nrow, ncol).ravel()
+    threshold = results["threshold_mm"]
+    hi = max(float(np.percentile(samples[m], 99.9)) for m in modes)
+    if index == "max":
+        hi = max(hi, 1.1 * threshold)
+    edges = np.linspace(0.0, hi, bins + 1)
+    for i, (ax, mode) in enumerate(zip(axes, modes, strict=False)):
+        x = np.asarray(samples[mode])
+        st = results["modes"][mode][key]
+        color = _COLORS[i % len(_COLORS)]
+        ax.hist(x, bins=edges, density=True, color=color, alpha=0.55, linewidth=0, histtype="stepfilled")
+        grid = np.linspace(0.0, hi, 400)
+        mu, sd = st["mean"], st["std"]
+        ax.plot(grid, np.exp(-0.5 * ((grid - mu) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)),
+                color="black", linewidth=0.9, label="normal fit")
+        if index == "max":
+            ax.axvline(threshold, color="#b22222", linewidth=1.0, linestyle="--", label=f"limit {threshold:g} mm")
+        ax.axvline(st["upper_95"], color=color, linewidth=0.8, linestyle=":", label="U95")
+        ax.set_title(f"{mode}: mean {mu:.4f} mm, skewness {st['skewness']:.2f}, "
+                     f"excess kurtosis {st['excess_kurtosis']:.2f}", fontsize=7)
+        ax.set_xlim(0.0, hi)
+        ax.set_xlabel(f"{label} (mm)", fontsize=7.5)
+        ax.set_ylabel("density (1/mm)", fontsize=7.5)
+        _style(ax)
+    handles, labels = axes[0].get_legend_handles_labels()
+    for ax in axes[len(modes):]:
+        ax.set_axis_off()
+    if len(axes) > len(modes):  # the legend in the empty cell
+        axes[-1].legend(handles, labels, fontsize=7.5, frameon=False, loc="center")
+    else:
+        axes[0].legend(fontsize=6.5, frameon=False)
+    return fig
+
+
+def ecdf(results: dict, samples_max: dict, samples_std: dict | None = None, points: int = 600):
+    """Empirical CDFs of every mode on one plot (max(Δ), and σ(Δ) beside it)."""
+    panels = [("max", samples_max)] + ([("std", samples_std)] if samples_std is not None else [])
+    fig = _figure(170, 70)
+    axes = _grid(fig, 1, len(panels), top=4.0).ravel()
+    prob = (np.arange(points) + 0.5) / points
+    for ax, (index, samples) in zip(axes, panels, strict=True):
+        _, label = _INDEX[index]
+        for i, mode in enumerate(results["modes"]):
+            q = np.quantile(np.asarray(samples[mode]), prob)  # CDF drawn through 600 quantiles
+            ax.plot(q, prob, color=_COLORS[i % len(_COLORS)], linewidth=1.1, label=mode)
+        if index == "max":
+            ax.axvline(results["threshold_mm"], color="#b22222", linestyle="--", linewidth=1.0)
+        ax.set_xlabel(f"{label} (mm)", fontsize=8)
+        ax.set_ylabel("cumulative fraction of rotors", fontsize=8)
+        ax.set_ylim(0, 1)
+        ax.set_xlim(left=0)
+        _style(ax)
+    axes[-1].legend(fontsize=7, frameon=False, loc="lower right")
+    return fig
+
+
+def qualified_rates(results: dict, target: float | None = None):
+    """Qualified rate per mode with its confidence interval (percent)."""
+    modes = list(results["modes"])
+    fig = _figure(170, 60)
+    ax = _grid(fig, top=4.0)[0, 0]
+    rate = np.array([100 * results["modes"][m]["qualified_rate"] for m in modes])
+    ci = np.array([[100 * v for v in results["modes"][m]["qualified_rate_ci"]] for m in modes])
+    x = np.arange(len(modes))
+    ax.bar(x, rate, color=[_COLORS[i % len(_COLORS)] for i in range(len(modes))], alpha=0.6, width=0.6)
+    ax.errorbar(x, rate, yerr=[np.clip(rate - ci[:, 0], 0, None), np.clip(ci[:, 1] - rate, 0, None)], fmt="none", ecolor="black", capsize=3, linewidth=0.8)
+    for xi, r in zip(x, rate, strict=True):
+        ax.annotate(f"{r:.1f} %", (xi, r), xytext=(0, 3), textcoords="offset points", ha="center", fontsize=7)
+    if target is not None:
+        ax.axhline(100 * target, color="#b22222", linestyle="--", linewidth=1.0, label=f"target {100 * target:g} %")
+        ax.legend(fontsize=7, frameon=False, loc="lower right")
+    ax.set_xticks(x, modes, fontsize=8)
+    ax.set_ylim(0, 105)
+    ax.set_ylabel(f"qualified rate (%), max(Δ) ≤ {results['threshold_mm']:g} mm", fontsize=8)
+    _style(ax, numeric_x=False)
+    return fig
+
+
+def decline_rates(results: dict):
+    """Decline rates against the reference mode: means and upper limits, both indexes."""
+    ref = results.get("reference_mode")
+    modes = [m for m in results["modes"] if m != ref]
+    fig = _figure(170, 62)
+    ax = _grid(fig, top=10.0)[0, 0]
+    series = [
+        ("max_gap_mm", "decline_mean_pct", "mean max(Δ)"),
+        ("max_gap_mm", "decline_upper_pct", "U95 max(Δ)"),
+        ("std_gap_mm", "decline_mean_pct", "mean σ(Δ)"),
+        ("std_gap_mm", "decline_upper_pct", "U95 σ(Δ)"),
+    ]
+    width = 0.8 / len(series)
+    x = np.arange(len(modes))
+    for k, (index, field, label) in enumerate(series):
+        vals = [results["modes"][m][index][field] for m in modes]
+        vals = [np.nan if v is None else v for v in vals]
+        ax.bar(x + (k - 1.5) * width, vals, width=width, label=label,
+               color=["#1f77b4", "#9ecae1", "#ff7f0e", "#fdd0a2"][k])
+    ax.set_xticks(x, modes, fontsize=8)
+    ax.set_ylabel(f"decline vs {ref} (%)", fontsize=8)
+    ax.legend(fontsize=7, frameon=False, ncols=4, loc="upper center", bbox_to_anchor=(0.5, 1.17))
+    _style(ax, numeric_x=False)
+    return fig
