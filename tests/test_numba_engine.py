@@ -74,3 +74,12 @@ def test_monte_carlo_engines_agree(rig, scenario):
     for mode in a:
         np.testing.assert_allclose(b[mode]["max"], a[mode]["max"], rtol=0, atol=1e-12)
         np.testing.assert_array_equal(b[mode]["in_limits"], a[mode]["in_limits"])
+
+
+def test_explicit_numba_on_an_unsupported_model_is_an_error_not_a_silent_fallback(rig, scenario):
+    from tolerance.errors import ToleranceError
+
+    with pytest.raises(ToleranceError, match="first_order"):
+        monte_carlo(rig, scenario, MODES, Compensation(), ModelOptions(pose_error="exact"),
+                    samples=10, seed=1, engine="numba")
+    assert resolve_engine(ModelOptions(), "auto", rig) == "numba"

@@ -45,11 +45,15 @@ class Compensation:
     lam: float = 1.0
     exclude_beta: bool = False
 
-    def known_static(self, rig: Rig) -> np.ndarray:
-        """The static error vector the compensator uses."""
-        known = np.array(rig.static_errors, dtype=float)
+    def known_static(self, rig: Rig, static=None) -> np.ndarray:
+        """The static error vector the compensator uses, ``(30,)`` or ``(..., 30)``.
+
+        ``static`` are the identified static errors (default: the rig's); with
+        ``exclude_beta`` their Δβ entries are left out.
+        """
+        known = np.array(rig.static_errors if static is None else static, dtype=float)
         if self.exclude_beta:
-            known[PARAMETERS.index("beta")::5] = 0.0
+            known[..., PARAMETERS.index("beta")::5] = 0.0
         return known
 
 
@@ -100,7 +104,7 @@ def joint_jacobian_from_tails(rig: Rig, U) -> np.ndarray:
     return np.swapaxes(_apply_inverse_adjoint(U, cols), -1, -2)
 
 
-def nc_commands(rig: Rig, tT, modes, comp: Compensation, *, tails=None):
+def nc_commands(rig: Rig, tT, modes, comp: Compensation, *, tails=None, known=None):
     """NC commands for several modes at once, sharing the work between them.
 
     Method II iterations are nested (``II-3`` passes through the commands of
@@ -110,6 +114,9 @@ def nc_commands(rig: Rig, tT, modes, comp: Compensation, *, tails=None):
     ----------
     tails : callable, optional
         ``tails(q) -> (U, T)``; lets a caller cache chain evaluations.
+    known : ndarray ``(30,)`` or ``(N, 30)``, optional
+        Static errors the compensator knows, per rotor if 2-D (default
+        ``comp.known_static(rig)``, the rig's identified errors).
 
     Returns
     -------
@@ -119,7 +126,7 @@ def nc_commands(rig: Rig, tT, modes, comp: Compensation, *, tails=None):
     """
     tails = tails or rig.chain.tails
     tT = np.asarray(tT, dtype=float)
-    e_known = link_differentials(rig, comp.known_static(rig))
+    e_known = link_differentials(rig, comp.known_static(rig) if known is None else known)
     q0 = rig.inverse(tT)
     commands, evaluated = {}, {}
     need_eval0 = any(m.method != "none" for m in modes)

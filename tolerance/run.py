@@ -177,7 +177,7 @@ def run_study(
     if seed is not None:
         seed_source = "override"
     chunk = int(chunk_size or study.chunk_size)
-    used_engine = resolve_engine(study.options, engine)
+    used_engine = resolve_engine(study.options, engine, study.rig)
 
     started = _dt.datetime.now(_dt.UTC)
     t0 = time.perf_counter()

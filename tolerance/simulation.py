@@ -21,6 +21,7 @@ import numpy as np
 from .compensation import Compensation, Mode, end_frame_error, link_differentials, nc_commands
 from .docking import MeasuringCircle, gap_indexes, gaps
 from .kinematics import delta, inverse_transform, rot_x, rot_y, rot_z
+from .errors import ToleranceError
 from .rig import Rig
 
 __all__ = [
@@ -101,6 +102,10 @@ def simulate_dockings(
     options: ModelOptions,
     tT,
     dq,
+    *,
+    static=None,
+    known=None,
+    pose: bool = False,
 ):
     """Dock ``N`` rotors in every mode; returns per-mode ``(max(Δ), σ(Δ), in_limits)``.
 
@@ -110,17 +115,26 @@ def simulate_dockings(
         Target poses.
     dq : ndarray ``(N, n)``
         Random joint motion errors, the same for every mode.
+    static : ndarray ``(N, 5n)``, optional
+        True static errors per rotor (default: the rig's, for every rotor).
+    known : ndarray ``(5n,)`` or ``(N, 5n)``, optional
+        Static errors the compensator knows (default: ``comp.known_static(rig)``).
+    pose : bool
+        Also return, per mode, the pose-error components that reach the axial gap:
+        a fourth element ``(N, 3)`` = ``[dz (mm), tilt about x, tilt about y (rad)]``
+        of ``E = tT⁻¹·T_actual``, i.e. ``E[2,3]``, ``E[2,1]``, ``−E[2,0]``.
     """
     chain = rig.chain
     tT = np.asarray(tT, dtype=float)
     dq = np.asarray(dq, dtype=float)
     tT_inv = inverse_transform(tT)
-    commands, evaluated = nc_commands(rig, tT, modes, comp)
-    e_static = link_differentials(rig, rig.static_errors)  # (n, 6), true static errors
+    commands, evaluated = nc_commands(rig, tT, modes, comp, known=known)
+    static = rig.static_errors if static is None else np.asarray(static, dtype=float)
+    e_static = link_differentials(rig, static)  # (n, 6) or (N, n, 6): true static errors
     e_motion_cols = chain.D[np.arange(chain.n_links), :, chain.joint_slots]  # (n, 6)
     e_links = e_static + dq[..., :, None] * e_motion_cols  # (N, n, 6)
     if options.pose_error == "exact":
-        dp = np.broadcast_to(rig.static_errors, dq.shape[:-1] + (chain.n_params,)).copy()
+        dp = np.broadcast_to(static, dq.shape[:-1] + (chain.n_params,)).copy()
         dp[..., chain.joint_indices] += dq
     out = {}
     for m in modes:
@@ -133,20 +147,36 @@ def simulate_dockings(
             E = tT_inv @ (T + T @ delta(eps))  # Eq. 11: T + ΔT, ΔT = T·Δ(ε)
         mx, sd = gap_indexes(gaps(E, scenario.circle, options.gap))
         out[m.name] = (mx, sd, rig.within_limits(q))
+        if pose:
+            out[m.name] += (np.stack([E[..., 2, 3], E[..., 2, 1], -E[..., 2, 0]], axis=-1),)
     return out
 
 
-def _engine(options: ModelOptions, engine: str):
+def _numba_supports(rig: Rig | None, options: ModelOptions) -> str | None:
+    """Why the numba engine cannot run this model (None if it can)."""
+    if options.pose_error != "first_order":
+        return f"it implements pose_error = \"first_order\" only (got \"{options.pose_error}\")"
+    if rig is not None and not (rig.chain.n_links == 6 and rig._closed_form_ok):
+        return f"rig {rig.name!r} has no closed-form inverse kinematics"
+    return None
+
+
+def _engine(options: ModelOptions, engine: str, rig: Rig | None = None):
     """The docking function of the requested engine (``auto`` prefers numba)."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}; got {engine!r}")
-    if engine == "numpy" or options.pose_error == "exact":
+    if engine == "numpy":
+        return simulate_dockings, "numpy"
+    why = _numba_supports(rig, options)
+    if why is not None:
+        if engine == "numba":
+            raise ToleranceError(f"engine numba cannot run this study: {why}; use --engine numpy or auto")
         return simulate_dockings, "numpy"
     try:
         from ._numba_engine import simulate_dockings_numba
     except ImportError:
         if engine == "numba":
-            raise
+            raise ToleranceError("engine numba requested but numba is not installed") from None
         return simulate_dockings, "numpy"
     return simulate_dockings_numba, "numba"
 
@@ -154,26 +184,22 @@ def _engine(options: ModelOptions, engine: str):
 def _run_chunk(args):
     """Simulate random blocks ``[first, last)``; top level so worker processes can run it."""
     rig, scenario, modes, comp, options, seed, samples, first, last, engine = args
-    fn, _ = _engine(options, engine)
+    fn, _ = _engine(options, engine, rig)
     n_cols = N_POSE_NORMALS + len(rig.drives.sources)
     z = np.concatenate(
         [block_normals(seed, b, min(RNG_BLOCK, samples - b * RNG_BLOCK), n_cols) for b in range(first, last)]
     )
     tT = targets(rig, scenario, z[:, :N_POSE_NORMALS])
     dq = motion_errors(rig, z[:, N_POSE_NORMALS:])
-    try:
-        res = fn(rig, scenario, modes, comp, options, tT, dq)
-    except NotImplementedError:  # e.g. a chain without closed-form IK: numpy handles any chain
-        res = simulate_dockings(rig, scenario, modes, comp, options, tT, dq)
-    return first * RNG_BLOCK, res
+    return first * RNG_BLOCK, fn(rig, scenario, modes, comp, options, tT, dq)
 
 
 ENGINES = ("auto", "numpy", "numba")
 
 
-def resolve_engine(options: ModelOptions, engine: str = "auto") -> str:
-    """Name of the engine that ``engine`` selects for these options."""
-    return _engine(options, engine)[1]
+def resolve_engine(options: ModelOptions, engine: str = "auto", rig: Rig | None = None) -> str:
+    """Name of the engine that ``engine`` selects for these options (and rig)."""
+    return _engine(options, engine, rig)[1]
 
 
 def monte_carlo(
@@ -201,7 +227,7 @@ def monte_carlo(
         raise ValueError(f"samples must be ≥ 1; got {samples}")
     if workers < 1:
         raise ValueError(f"workers must be ≥ 1; got {workers}")
-    _engine(options, engine)  # fail early on a bad engine name
+    _engine(options, engine, rig)  # fail early on a bad or unsupported engine
     blocks_per_chunk = max(1, -(-int(chunk_size) // RNG_BLOCK))
     modes = tuple(modes)
     out = {
