@@ -49,12 +49,15 @@ STUDY_CASES = [
     ("sigma_position_mm = 1.0", "sigma_position_mm = -1.0", "scenario.fixed_part_scatter.sigma_position_mm", ["-1.0"]),
     ('rig = "rigs/rig.toml"', 'rig = "rigs/nope.toml"', "study.rig", ["not found", '"rigs/nope.toml"']),
     ('"II-3"]', '"II-0"]', "compensation.modes", ["II-K", '"II-0"']),
+    ('"II-3"]', '"II-3", "II"]', "compensation.modes", ["II-K", '"II"']),
     ('gap = "axial"', 'gap = "radial"', "model.gap", ["axial", '"radial"']),
     ("Z_mm = 500.0", "W_mm = 500.0", "scenario.nominal_joints.W_mm", ["no joint 'W'", "Z, X, beta"]),
     ("beta_deg = 0.0, Y_mm", "beta_mm = 0.0, Y_mm", "scenario.nominal_joints.beta_mm", ["angle", "got 0.0"]),
     ("Z_mm = 500.0", "Z_mm = 5000.0", "scenario.nominal_joints", ["joint limits"]),
     ("seed = 20220427", "seed = -4", "study.seed", ["greater than or equal to 0", "-4"]),
     ("lambda = 0.60", "lamda = 0.60", "compensation.lamda", ["unknown key"]),
+    ("Z_mm = 500.0", "Z_mm = 500.0, Z_m = 0.6", "scenario.nominal_joints.Z_m", ["given twice"]),
+    ("qualified_rate_target = 0.97", "qualified_rate_target = 97", "report.qualified_rate_target", ["1", "97"]),
 ]
 
 
@@ -85,6 +88,11 @@ RIG_CASES = [
     ('type = "prismatic"', 'type = "helical"', "links[0].type", ["revolute", '"helical"']),
     ('joint = "gamma"\nprecision_arcsec', 'joint = "delta"\nprecision_arcsec', "drives[4].joint", ['"delta"', "gamma"]),
     ("spacing_mm = 400.0", "spacing_mm = 0.0", "drives[1].spacing_mm", ["greater than 0"]),
+    ("da_mm = 0.0175, dalpha_arcsec = -8.7", "da_mm = 0.0175, da_um = 17.5, dalpha_arcsec = -8.7",
+     "links[0].static_errors.da_um", ["given twice", "da_mm"]),
+    ('name = "Y"', 'name = "Z"', "drives[2].name", ["unique", '"Z"']),
+    ('kind = "elevator_pair"', 'kind = "belt"', "drives[1]", ["unknown kind", "elevator_pair", "belt"]),
+    ("[rig]\n", "[rig]\ncolour = 1\n", "rig.colour", ["unknown key", "rig-files.md"]),
 ]
 
 

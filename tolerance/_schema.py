@@ -79,8 +79,9 @@ def _describe(value) -> str:
     return repr(value)
 
 
-def validate(model: type[BaseModel], data: dict, path: Path, *, prefix: tuple = ()) -> Any:
-    """Validate ``data`` with ``model``; raise the first error as StudyFileError."""
+def validate(model: type[BaseModel], data: dict, path: Path, *, prefix: tuple = (), doc: str = "docs/study-files.md") -> Any:
+    """Validate ``data`` with ``model``; raise the first error as StudyFileError
+    (``doc`` is the page an unknown key points the reader to)."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -89,14 +90,19 @@ def validate(model: type[BaseModel], data: dict, path: Path, *, prefix: tuple = 
         msg = err["msg"]
         kind = err["type"]
         if kind == "extra_forbidden":
-            msg = "unknown key (check its spelling; see docs/study-files.md)"
+            msg = f"unknown key (check its spelling; see {doc})"
         elif kind == "missing":
             msg = "required key is missing"
+        elif kind == "union_tag_invalid":
+            msg = f"unknown kind; expected one of {err.get('ctx', {}).get('expected_tags', '?')}"
+            value = err.get("ctx", {}).get("tag", err.get("input"))
         else:
             msg = re.sub(r"^(Value error|Assertion failed), ", "", msg)
             msg = msg[0].lower() + msg[1:] if msg else msg
-        value = err.get("input")
-        got = "" if kind == "missing" or (isinstance(value, dict) and kind == "value_error") else f"; got {_describe(value)}"
+        if kind != "union_tag_invalid":
+            value = err.get("input")
+        quiet = kind == "missing" or (kind == "value_error" and (isinstance(value, dict) or "got " in msg))
+        got = "" if quiet else f"; got {_describe(value)}"
         raise StudyFileError(path, field_path(loc) or None, msg + got) from None
 
 

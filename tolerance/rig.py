@@ -298,14 +298,24 @@ def _check_rig(spec: _RigFile, path: Path) -> None:
         lim = getattr(link, want)
         if lim is not None and not lim[0] < lim[1]:
             raise StudyFileError(path, f"{where}.{want}", f"must be [lower, upper] with lower < upper; got {lim}")
+        seen: dict[int, str] = {}
         for key, value in link.static_errors.items():
             try:
-                _static_key(key, link.type)
+                slot, _, _ = _static_key(key, link.type)
             except ValueError as exc:
                 raise StudyFileError(path, f"{where}.static_errors.{key}", f"{exc}; got {value}") from None
+            if slot in seen:
+                raise StudyFileError(
+                    path, f"{where}.static_errors.{key}",
+                    f"d{PARAMETERS[slot]} is given twice (also as {seen[slot]}); give each error once",
+                )
+            seen[slot] = key
     driven: dict[str, str] = {}
+    drive_names = [d.name for d in spec.drives]
     for d_i, drive in enumerate(spec.drives):
         where = f"drives[{d_i}]"
+        if drive_names.index(drive.name) != d_i:
+            raise StudyFileError(path, f"{where}.name", f'drive names must be unique; got "{drive.name}" twice')
         try:
             drive.precision()
         except ValueError as exc:
@@ -324,7 +334,7 @@ def load_rig(path) -> Rig:
     """Read and validate a rig file (``data/rigs/*.toml``)."""
     path = Path(path)
     raw = _schema.read_toml(path)
-    spec: _RigFile = _schema.validate(_RigFile, raw, path)
+    spec: _RigFile = _schema.validate(_RigFile, raw, path, doc="docs/rig-files.md")
     _check_rig(spec, path)
     n = len(spec.links)
     nominal = np.zeros((n, 5))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import platform
 import sys
 import time
@@ -206,7 +207,7 @@ def run_study(
         "platform": platform.platform(),
         "study_file": study.path,
         "study_sha256": study.sha256,
-        "rig_file": study.rig.source,
+        "rig_file": os.path.normpath(study.rig.source) if study.rig.source else None,
         "rig_sha256": study.rig.sha256,
         "seed": study.seed,
         "seed_source": seed_source,

@@ -20,8 +20,8 @@ import numpy as np
 
 from .compensation import Compensation, Mode, end_frame_error, link_differentials, nc_commands
 from .docking import MeasuringCircle, gap_indexes, gaps
-from .kinematics import delta, inverse_transform, rot_x, rot_y, rot_z
 from .errors import ToleranceError
+from .kinematics import delta, inverse_transform, rot_x, rot_y, rot_z
 from .rig import Rig
 
 __all__ = [

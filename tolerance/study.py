@@ -142,9 +142,9 @@ class Study:
     def with_overrides(self, *, samples: int | None = None, seed: int | None = None) -> Study:
         """A copy with ``samples`` and/or ``seed`` replaced (command-line overrides)."""
         if samples is not None and samples < 2:
-            raise StudyFileError(self.path or "<study>", "samples", f"must be at least 2; got {samples}")
+            raise StudyFileError(self.path or "<study>", "study.samples", f"must be at least 2; got {samples}")
         if seed is not None and not 0 <= seed <= MAX_SEED:
-            raise StudyFileError(self.path or "<study>", "seed", f"must be in 0..2**63-1; got {seed}")
+            raise StudyFileError(self.path or "<study>", "study.seed", f"must be in 0..2**63-1; got {seed}")
         return replace(
             self,
             samples=self.samples if samples is None else int(samples),
@@ -198,6 +198,8 @@ def study_from_dict(data: dict, *, base_dir=".", path=None) -> Study:
         if joint not in rig.joint_names:
             raise StudyFileError(where, fpath, f"rig {rig.name!r} has no joint {joint!r} (joints: {', '.join(rig.joint_names)})")
         j = rig.joint_index(joint)
+        if not np.isnan(q[j]):
+            raise StudyFileError(where, fpath, f"joint {joint!r} is given twice; give each joint once")
         kind = "length" if rig.joint_units[j] == "mm" else "angle"
         try:
             q[j] = _schema.to_internal(value, unit, kind, key)
