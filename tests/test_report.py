@@ -111,3 +111,33 @@ def test_failed_report_keeps_the_results(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "report not written" in err and f"tolerance report {out}" in err
     assert (out / "results.json").is_file() and not (out / "report.pdf").exists()
+
+
+@pytest.fixture(scope="module")
+def sens_dir(tmp_path_factory):
+    from .conftest import ROOT
+
+    out = tmp_path_factory.mktemp("sens") / "s"
+    study = ROOT / "studies" / "zhou2022-sensitivity.toml"
+    assert main(["sensitivity", str(study), "--samples", "32", "-o", str(out), "--no-progress", "-q"]) == 0
+    return out
+
+
+def test_sensitivity_folder_gets_its_own_report(sens_dir):
+    text = _pdf_text(sens_dir / "report.pdf")
+    data = json.loads((sens_dir / "sensitivity.json").read_text())
+    assert "Sensitivity report" in text and data["study"]["name"] in text
+    top = data["modes"]["II-2"]["max_gap"]["ranking"][0]
+    assert f"{top['ST']:.3f} ± {top['ST_conf']:.3f}" in text
+    assert "Convergence" in text and "N = 32" in text
+    assert {p.name for p in (sens_dir / "figures").iterdir()} >= {"sobol_none.svg", "convergence_II-2.svg"}
+
+
+def test_accuracy_report_with_a_sensitivity_section(run_dir, sens_dir, tmp_path):
+    out = R.write_report(run_dir, html=True, out_dir=tmp_path, sensitivity=sens_dir)
+    text = _pdf_text(out["pdf"])
+    assert "Docking-accuracy report" in text and "Sensitivity" in text
+    data = json.loads((sens_dir / "sensitivity.json").read_text())
+    top = data["modes"]["none"]["axial"]["ranking"][0]
+    assert f"{top['ST']:.3f} ± {top['ST_conf']:.3f}" in text
+    assert "6. Provenance" in text  # sensitivity became section 5, provenance moved to 6

@@ -71,15 +71,76 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("-q", "--quiet", action="store_true", help="print only the results folder")
     r.set_defaults(func=_cmd_run)
 
+    sp = sub.add_parser(
+        "sensitivity", help="Sobol or Morris sensitivity of the gaps to the D-H parameter errors",
+        description="Global sensitivity analysis (SALib) of a study's [sensitivity] table: indices, intervals, "
+                    "convergence, linear contributions; writes sensitivity.json, a ranked CSV and report.pdf.",
+    )
+    sp.add_argument("study", type=Path, help="study file with a [sensitivity] table (TOML)")
+    sp.add_argument("--method", choices=("sobol", "morris"), help="method (default: the study's)")
+    sp.add_argument("-o", "--output", type=Path, metavar="DIR", help="output folder (default runs/<study>-<method>-<UTC time>)")
+    sp.add_argument("--samples", type=_positive_int, metavar="N",
+                    help="Sobol base samples (a power of two) or Morris trajectories (overrides the study)")
+    sp.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
+    sp.add_argument("--workers", type=_positive_int, default=1, metavar="W", help="processes for the SALib analyses")
+    sp.add_argument("--force", action="store_true", help="replace an existing output folder")
+    sp.add_argument("--top", type=_positive_int, default=8, metavar="K", help="contributors printed per output (default 8)")
+    sp.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress bars")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress bars")
+    sp.add_argument("-q", "--quiet", action="store_true", help="print only the output folder")
+    sp.set_defaults(func=_cmd_sensitivity)
+
     rp = sub.add_parser(
         "report", help="render the PDF report of a results folder",
         description="Re-render the accuracy report of a results folder from its saved results (nothing is recomputed).",
     )
-    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run'")
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run' or 'tolerance sensitivity'")
     rp.add_argument("--html", action="store_true", help="also write report.html (figures in figures/)")
     rp.add_argument("--no-pdf", dest="pdf", action="store_false", help="skip the PDF (with --html: HTML only)")
+    rp.add_argument("--sensitivity", type=Path, metavar="SENS_DIR",
+                    help="add the sensitivity section of a 'tolerance sensitivity' folder to an accuracy report")
     rp.set_defaults(func=_cmd_report)
     return p
+
+
+def _cmd_sensitivity(args) -> int:
+    from .io import check_output_dir
+    from .sensitivity import run_sensitivity, setup, write_sensitivity
+
+    su = setup(args.study, method=args.method, samples=args.samples, seed=args.seed)  # validate first
+    out = args.output
+    if out is None:
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+        out = Path("runs") / f"{su.study.name}-{su.method}-{stamp}"
+    check_output_dir(out, force=args.force)
+    progress = args.progress
+    if progress is None:
+        progress = sys.stderr.isatty() and not args.quiet
+    result = run_sensitivity(su, workers=args.workers, progress=progress)
+    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+    report_error = []
+
+    def report(tmp):
+        from .report import write_report
+
+        try:
+            write_report(tmp, shown_as=out)
+        except Exception as exc:  # the results must survive a failed report
+            if args.debug:
+                raise
+            report_error.append(str(exc) if isinstance(exc, ToleranceError) else f"{type(exc).__name__}: {exc}")
+
+    write_sensitivity(result, out, force=args.force, extra_files=report if args.report else None)
+    print(out if args.quiet else result.summary(top=args.top))
+    if not args.quiet:
+        print(f"\nresults written to {out}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
+    if report_error:
+        print(f"error: report not written ({report_error[0]}); the results are saved in {out}/; "
+              f"re-render with: tolerance report {out}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _cmd_report(args) -> int:
@@ -88,7 +149,7 @@ def _cmd_report(args) -> int:
     if not args.pdf and not args.html:
         print("error: nothing to write: --no-pdf without --html", file=sys.stderr)
         return 2
-    written = write_report(args.run_dir, html=args.html, pdf=args.pdf)
+    written = write_report(args.run_dir, html=args.html, pdf=args.pdf, sensitivity=args.sensitivity)
     for kind in ("pdf", "html"):
         if kind in written:
             print(written[kind])

@@ -18,7 +18,10 @@ import tomli_w
 
 from .errors import OutputExistsError, ToleranceError
 
-__all__ = ["check_output_dir", "write_run", "atomic_write_text", "atomic_write_bytes", "json_safe"]
+__all__ = [
+    "check_output_dir", "write_run", "write_folder", "write_json", "atomic_write_text", "atomic_write_bytes",
+    "json_safe",
+]
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -79,8 +82,32 @@ def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def _write_json(path, obj) -> None:
+def write_json(path, obj) -> None:
+    """Write ``obj`` as indented JSON (non-finite floats as null), atomically."""
     atomic_write_text(path, json.dumps(json_safe(obj), indent=2, ensure_ascii=False) + "\n")
+
+
+_write_json = write_json
+
+
+def write_folder(out_dir, fill, *, force: bool = False) -> Path:
+    """Assemble a results folder atomically: ``fill(tmp_dir)`` writes the files into a
+    hidden temporary sibling, which is then renamed to ``out_dir`` in one step.
+
+    An existing non-empty ``out_dir`` is replaced only with ``force``; if ``fill``
+    fails, nothing is left behind and an earlier folder is untouched.
+    """
+    out = check_output_dir(out_dir, force=force)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
+    try:
+        os.chmod(tmp, 0o777 & ~_UMASK)
+        fill(tmp)
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
 
 
 def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path:
@@ -96,23 +123,13 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path
         ``extra_files(tmp_dir)`` writes more files (e.g. the report) into the
         folder before it is moved into place.
     """
-    out = check_output_dir(out_dir, force=force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
-    try:
-        os.chmod(tmp, 0o777 & ~_UMASK)
+    out = Path(out_dir)
+
+    def fill(tmp: Path) -> None:
         study = result.study
         _write_json(tmp / RESULTS, result.to_dict())
         _write_json(tmp / PROVENANCE, result.provenance)
-        rig_src = Path(study.rig.source)
-        if rig_src.is_file():
-            atomic_write_bytes(tmp / RIG, rig_src.read_bytes())
-        resolved = study.resolved_dict(rig_path=RIG)
-        header = (
-            f"# Resolved study of run {out.name}: the file as given, with the seed and number of\n"
-            f"# rotors this run used. Re-run with: tolerance run {out / STUDY}\n"
-        )
-        atomic_write_text(tmp / STUDY, header + tomli_w.dumps(resolved))
+        write_inputs(tmp, study, out.name, out)
         fmt = study.samples_format
         if fmt != "none":
             frame = result.samples_frame()
@@ -122,11 +139,21 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path
                 frame.to_csv(tmp / "samples.csv", index=False, float_format="%.9g")
         if extra_files is not None:
             extra_files(tmp)
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+
+    return write_folder(out, fill, force=force)
+
+
+def write_inputs(tmp: Path, study, name: str, out: Path) -> None:
+    """The rig file copy and the resolved study (rig = "rig.toml") of a run folder."""
+    rig_src = Path(study.rig.source)
+    if rig_src.is_file():
+        atomic_write_bytes(tmp / RIG, rig_src.read_bytes())
+    resolved = study.resolved_dict(rig_path=RIG)
+    header = (
+        f"# Resolved study of run {name}: the file as given, with the seed and number of\n"
+        f"# rotors this run used. Re-run with: tolerance run {out / STUDY}\n"
+    )
+    atomic_write_text(tmp / STUDY, header + tomli_w.dumps(resolved))
 
 
 def _replace_dir(tmp: Path, out: Path) -> None:

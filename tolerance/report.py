@@ -485,7 +485,9 @@ def check_results(results: dict, where: str = RESULTS) -> None:
             _need(v, f"modes.{name}.qualified_rate_ci")
 
 
-def build_context(run: RunFolder, figures: list[dict] | None = None, report_date: str | None = None) -> dict:
+def build_context(
+    run: RunFolder, figures: list[dict] | None = None, report_date: str | None = None, sensitivity: dict | None = None
+) -> dict:
     """The template context of an accuracy report: formatted strings only."""
     res = run.results
     check_results(res, str(run.path / RESULTS))
@@ -501,13 +503,11 @@ def build_context(run: RunFolder, figures: list[dict] | None = None, report_date
         ("Run", f"{run.provenance.get('started_utc', '—')}, tolerance "
                 f"{run.provenance.get('versions', {}).get('tolerance', '?')}"),
     ])
-    sections = [
-        {"id": "conclusion", "number": 1, "title": "Conclusion"},
-        {"id": "results", "number": 2, "title": "Results"},
-        {"id": "figures", "number": 3, "title": "Figures"},
-        {"id": "inputs", "number": 4, "title": "Inputs"},
-        {"id": "provenance", "number": 5, "title": "Provenance"},
-    ]
+    titles = [("conclusion", "Conclusion"), ("results", "Results"), ("figures", "Figures"), ("inputs", "Inputs")]
+    if sensitivity is not None:
+        titles.append(("sensitivity", "Sensitivity"))
+    titles.append(("provenance", "Provenance"))
+    sections = [{"id": k, "number": i, "title": t} for i, (k, t) in enumerate(titles, start=1)]
     ref = res.get("reference_mode")
     return {
         "title": title,
@@ -539,6 +539,8 @@ def build_context(run: RunFolder, figures: list[dict] | None = None, report_date
         ),
         "input_tables": _rig_tables(study, run.rig_raw) + _scenario_tables(study, res),
         "provenance": _provenance(run),
+        "sensitivity": sensitivity,
+        "secno": {s["id"]: s["number"] for s in sections},
         "reproduce": (
             f"Reproduce: tolerance run {run.path / STUDY} -o NEW_DIR (the resolved study holds seed "
             f"{res['seed']} and {res['samples']:,} rotors; the numbers do not depend on chunk size or workers)."
@@ -584,35 +586,95 @@ def make_figures(run: RunFolder) -> list[tuple[str, str, str, str]]:
 # --------------------------------------------------------------------------- writing
 
 
-def render_html(run: RunFolder, figure_dir: str = FIGURES, report_date: str | None = None) -> tuple[str, list]:
-    """HTML of the report and its figures ``[(file name, svg text)]`` (figures referenced
-    as ``figure_dir/<name>``)."""
+def render_html(
+    run: RunFolder, figure_dir: str = FIGURES, report_date: str | None = None, sensitivity: dict | None = None
+) -> tuple[str, list]:
+    """HTML of the accuracy report and its figures ``[(file name, svg text)]``
+    (referenced as ``figure_dir/<name>``); ``sensitivity`` (a loaded
+    ``sensitivity.json``) adds the sensitivity section."""
     check_results(run.results, str(run.path / RESULTS))
     figs = make_figures(run)
+    sens_ctx = None
+    if sensitivity is not None:
+        from .sensitivity_report import check, sensitivity_context, sensitivity_figures
+
+        check(sensitivity)
+        sfigs = sensitivity_figures(sensitivity)
+        sens_ctx = sensitivity_context(
+            sensitivity, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in sfigs])
+        figs = figs + sfigs
     context = build_context(
         run,
-        figures=[{"src": f"{figure_dir}/{name}", "title": title, "caption": cap} for name, title, cap, _ in figs],
+        figures=[{"src": f"{figure_dir}/{name}", "title": title, "caption": cap} for name, title, cap, _ in figs
+                 if not name.startswith(("sobol_", "convergence_", "morris_"))],
         report_date=report_date,
+        sensitivity=sens_ctx,
     )
     return render_template(TEMPLATE, context), [(name, svg) for name, _, _, svg in figs]
 
 
+def _sensitivity_provenance(sens: dict, path: Path) -> list[dict]:
+    p = sens.get("provenance", {})
+    rows = [
+        ("Study file", p.get("study_file") or "—", True),
+        ("Study file SHA-256", p.get("study_sha256") or "—", True),
+        ("Rig file SHA-256", p.get("rig_sha256") or "—", True),
+        ("Seed", f"{p.get('seed', sens['seed'])} ({p.get('seed_source', '?')})", False),
+        ("Sampler", p.get("sampler", "—"), True),
+        ("Analyzer", p.get("analyzer", "—"), True),
+        ("Run started (UTC)", p.get("started_utc", "—"), False),
+        ("Wall time", f"{p['wall_time_s']:.1f} s" if "wall_time_s" in p else "—", False),
+        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items() if v), False),
+        ("Command", " ".join(p["command"]) if p.get("command") else "Python API (run_sensitivity)", True),
+        ("Results folder", str(path), True),
+    ]
+    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
+
+
+def render_sensitivity_html(sens: dict, path: Path, figure_dir: str = FIGURES, report_date: str | None = None):
+    """HTML of a stand-alone sensitivity report and its figures."""
+    from .sensitivity_report import check, sensitivity_context, sensitivity_figures
+
+    check(sens)
+    figs = sensitivity_figures(sens)
+    ctx = {
+        "title": sens["study"].get("title") or sens["study"]["name"],
+        "report_date": report_date or _dt.date.today().isoformat(),
+        "tool_version": __version__,
+        "study": {"name": sens["study"]["name"], "description": sens["study"].get("description", "")},
+        "sens": sensitivity_context(sens, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in figs]),
+        "provenance": _sensitivity_provenance(sens, path),
+    }
+    return render_template("sensitivity.html.j2", ctx), [(n, svg) for n, _, _, svg in figs]
+
+
 def write_report(
-    run_dir, *, html: bool = False, pdf: bool = True, out_dir=None, report_date=None, shown_as=None
+    run_dir, *, html: bool = False, pdf: bool = True, out_dir=None, report_date=None, shown_as=None,
+    sensitivity=None,
 ) -> dict:
     """Render the report of a results folder; returns ``{"pdf": path, "html": path, "seconds": t}``.
 
-    Files go into ``out_dir`` (default: the results folder): ``report.pdf``,
-    ``report.html`` if ``html``, and the figures in ``figures/``. Each file is written
-    atomically; nothing else in the folder is touched. ``shown_as`` is the folder name
-    the report prints (for a run folder still being assembled under a temporary name).
+    ``run_dir`` is a Monte Carlo results folder (accuracy report) or a sensitivity
+    folder (sensitivity report). ``sensitivity`` (a sensitivity folder) adds a
+    sensitivity section to an accuracy report. Files go into ``out_dir`` (default:
+    the folder itself): ``report.pdf``, ``report.html`` if ``html``, and the figures
+    in ``figures/``. Each file is written atomically; nothing else in the folder is
+    touched. ``shown_as`` is the folder name the report prints (for a folder still
+    being assembled under a temporary name).
     """
+    from .sensitivity_report import SENSITIVITY_JSON, load_sensitivity
+
     t0 = time.perf_counter()
-    run = load_run(run_dir)
-    out = Path(out_dir) if out_dir is not None else run.path
-    if shown_as is not None:
-        run.path = Path(shown_as)
-    text, figs = render_html(run, report_date=report_date)
+    run_dir = Path(run_dir)
+    out = Path(out_dir) if out_dir is not None else run_dir
+    shown = Path(shown_as) if shown_as is not None else run_dir
+    if (run_dir / SENSITIVITY_JSON).is_file() and not (run_dir / RESULTS).is_file():
+        text, figs = render_sensitivity_html(load_sensitivity(run_dir), shown, report_date=report_date)
+    else:
+        run = load_run(run_dir)
+        run.path = shown
+        sens = load_sensitivity(sensitivity) if sensitivity is not None else None
+        text, figs = render_html(run, report_date=report_date, sensitivity=sens)
     fig_dir = out / FIGURES
     fig_dir.mkdir(parents=True, exist_ok=True)
     for name, svg in figs:

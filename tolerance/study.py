@@ -100,6 +100,61 @@ class _Report(Strict):
     histogram_bins: int = Field(default=70, ge=5, le=500)
 
 
+_DISTRIBUTIONS = Literal["uniform", "normal", "truncnorm", "triangular"]
+_OUTPUTS = Literal["max_gap", "std_gap", "pass", "axial", "tilt_x", "tilt_y"]
+
+
+class _SensInput(Strict):
+    """One uncertain input of a sensitivity study: a D-H parameter error and its tolerance ±t."""
+
+    parameter: str = Field(min_length=1)
+    distribution: _DISTRIBUTIONS | None = None
+    k: float | None = Field(default=None, gt=0)
+    tolerance_mm: float | None = Field(default=None, gt=0)
+    tolerance_um: float | None = Field(default=None, gt=0)
+    tolerance_rad: float | None = Field(default=None, gt=0)
+    tolerance_urad: float | None = Field(default=None, gt=0)
+    tolerance_deg: float | None = Field(default=None, gt=0)
+    tolerance_arcsec: float | None = Field(default=None, gt=0)
+
+    def tolerance(self) -> tuple[float, str]:
+        given = [(k.removeprefix("tolerance_"), v) for k, v in self if k.startswith("tolerance_") and v is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one tolerance_<unit> (mm, um, rad, urad, deg or arcsec)"
+                + (f"; got {', '.join('tolerance_' + u for u, _ in given)}" if given else "")
+            )
+        unit, value = given[0]
+        return value, unit
+
+
+class _Sensitivity(Strict):
+    method: Literal["sobol", "morris"] = "sobol"
+    modes: list[str] = Field(default=["none"], min_length=1)
+    outputs: list[_OUTPUTS] = Field(default=["max_gap", "std_gap", "pass", "axial", "tilt_x", "tilt_y"], min_length=1)
+    samples: int = Field(default=1024, ge=2)
+    second_order: bool = True
+    bootstrap: int = Field(default=100, ge=10)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+    fixed_part: Literal["nominal", "inputs"] = "nominal"
+    known_static: Literal["inputs", "rig"] = "inputs"
+    distribution: _DISTRIBUTIONS = "normal"
+    k: float = Field(default=3.0, gt=0)
+    morris_trajectories: int = Field(default=100, ge=2)
+    morris_levels: int = Field(default=4, ge=2)
+    seed: int | None = Field(default=None, ge=0, le=MAX_SEED)
+    inputs: list[_SensInput] = Field(min_length=1)
+
+    @field_validator("modes")
+    @classmethod
+    def _modes(cls, v):
+        for name in v:
+            parse_mode(name)
+        if len(set(v)) != len(v):
+            raise ValueError("modes must not repeat")
+        return v
+
+
 class _StudyFile(Strict):
     study: _StudyMeta
     scenario: _Scenario
@@ -108,6 +163,7 @@ class _StudyFile(Strict):
     compensation: _Compensation = _Compensation()
     output: _Output = _Output()
     report: _Report = _Report()
+    sensitivity: _Sensitivity | None = None
 
 
 # --------------------------------------------------------------------------- model
@@ -135,6 +191,7 @@ class Study:
     static_scale: float
     qualified_rate_target: float = 0.95  #: fraction, for the report's conclusion
     histogram_bins: int = 70
+    sensitivity: object | None = None  #: the validated [sensitivity] table (see tolerance.sensitivity)
     path: str | None = None
     sha256: str | None = None
     raw: dict = field(default_factory=dict, repr=False)  #: the file's contents
@@ -240,6 +297,7 @@ def study_from_dict(data: dict, *, base_dir=".", path=None) -> Study:
         static_scale=spec.errors.static_scale,
         qualified_rate_target=spec.report.qualified_rate_target,
         histogram_bins=spec.report.histogram_bins,
+        sensitivity=spec.sensitivity,
         path=str(path) if path is not None else None,
         raw=copy.deepcopy(data),
     )

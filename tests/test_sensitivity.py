@@ -1,0 +1,235 @@
+"""Sensitivity engine: Sobol against linear shares and Ishigami, Morris, seeds, bad input."""
+
+import json
+import math
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tolerance.cli import main
+from tolerance.errors import StudyFileError
+from tolerance.sensitivity import Input, evaluate, linear_contributions, run_sensitivity, setup
+from tolerance.study import load_study
+
+from .conftest import ROOT
+
+SENS = ROOT / "studies" / "zhou2022-sensitivity.toml"
+
+
+@pytest.fixture(scope="module")
+def sens_study():
+    return load_study(SENS)
+
+
+def _small(su, names, **kw):
+    """The setup restricted to some inputs (by canonical name)."""
+    inputs = tuple(i for i in su.inputs if i.name in names)
+    assert len(inputs) == len(names)
+    return replace(su, inputs=inputs, **kw)
+
+
+def test_paper_sensitivity_study_has_30_inputs(sens_study):
+    su = setup(sens_study)
+    assert len(su.inputs) == 30
+    assert sum(i.kind == "static" for i in su.inputs) == 24 and sum(i.kind == "motion" for i in su.inputs) == 6
+    assert [m.name for m in su.modes] == ["none", "II-2"]
+    assert su.rows == 1024 * 62
+    alpha = next(i for i in su.inputs if i.alias == "alpha")
+    assert alpha.name == "link5.dtheta" and alpha.kind == "motion"
+    assert alpha.std == pytest.approx(math.radians(72 / 3600) / 3)
+
+
+def test_names_by_link_and_by_mechanism_agree(sens_study):
+    from tolerance.sensitivity import _parse_parameter
+
+    rig = sens_study.rig
+    assert _parse_parameter("link3.dtheta", rig) == _parse_parameter("beta", rig)
+    assert _parse_parameter("Y.da", rig) == _parse_parameter("link4.da", rig) == ("link4.da", "Y.da", "static", 17)
+
+
+def test_linear_shares_from_the_error_jacobian(sens_study):
+    """Mode none, nominal pose: dz = J[2,:]·Δp exactly, so the model's gradient is J's row."""
+    su = setup(sens_study)
+    lin = linear_contributions(su)["none"]["axial"]
+    J = sens_study.rig.chain.error_jacobian(sens_study.scenario.nominal_q)
+    idx = [i.index if i.kind == "static" else sens_study.rig.chain.joint_indices[i.index] for i in su.inputs]
+    np.testing.assert_allclose(lin["gradient"], J[2, idx], rtol=1e-6, atol=1e-12)
+    assert lin["share"].sum() == pytest.approx(1.0)
+
+
+def test_sobol_first_order_equals_linear_shares_for_the_axial_error(sens_study):
+    names = ["link1.dalpha", "link4.da", "link2.da", "link4.dbeta", "link3.dtheta", "link1.dd"]
+    su = _small(setup(sens_study, samples=512), names, modes=(sens_study.modes[0],), outputs=("axial",),
+                second_order=False)
+    res = run_sensitivity(su)
+    entry = res.indices["none"]["axial"]
+    assert entry["linear_rss"] == pytest.approx(entry["variance"] ** 0.5, rel=0.05)
+    for e in entry["ranking"]:
+        assert abs(e["S1"] - e["linear_share"]) <= e["S1_conf"], e
+        assert abs(e["ST"] - e["linear_share"]) <= e["ST_conf"], e
+    assert sum(e["linear_share"] for e in entry["ranking"]) == pytest.approx(1.0)
+
+
+def _ishigami(X, a=7.0, b=0.1):
+    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
+
+
+def test_ishigami_through_the_same_engine(sens_study):
+    """Known indices (a = 7, b = 0.1): S1 = .3139 .4424 0; ST = .5576 .4424 .2437."""
+    base = setup(sens_study, samples=4096)
+    inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", math.pi, 3.0, "rad") for j in range(3))
+    su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",), second_order=True)
+    res = run_sensitivity(su, model=lambda X: {"none": {"axial": _ishigami(X)}})
+    e = {r["input"]: r for r in res.indices["none"]["axial"]["ranking"]}
+    S1 = [0.3139, 0.4424, 0.0]
+    ST = [0.5576, 0.4424, 0.2437]
+    for j in range(3):
+        r = e[f"x{j + 1}"]
+        assert abs(r["S1"] - S1[j]) < max(2 * r["S1_conf"], 0.02), r
+        assert abs(r["ST"] - ST[j]) < max(2 * r["ST_conf"], 0.02), r
+    s2 = {(p["a"], p["b"]): p for p in res.indices["none"]["axial"]["S2"]}
+    assert abs(s2[("x1", "x3")]["S2"] - 0.2437) < max(2 * s2[("x1", "x3")]["S2_conf"], 0.03)
+    conv = res.indices["none"]["axial"]["convergence"]
+    assert [c["N"] for c in conv] == [512, 1024, 2048, 4096]
+
+
+def test_morris_on_a_linear_model_and_its_effects(sens_study):
+    base = setup(sens_study, method="morris", samples=40)
+    inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(4))
+    su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",))
+    coef = np.array([3.0, -1.0, 0.5, 0.0])
+    res = run_sensitivity(su, model=lambda X: {"none": {"axial": X @ coef}})
+    e = {r["input"]: r for r in res.indices["none"]["axial"]["ranking"]}
+    for j, c in enumerate(coef):
+        r = e[f"x{j + 1}"]  # effects per unit of the unit-scaled level = c · (band width 2)
+        assert r["mu"] == pytest.approx(2 * c) and r["mu_star"] == pytest.approx(abs(2 * c))
+        assert r["sigma"] == pytest.approx(0.0, abs=1e-9)
+        assert r["mu_low"] <= r["mu"] <= r["mu_high"]
+
+
+def test_morris_effects_match_salib_mu_star(sens_study):
+    from tolerance.sensitivity import _morris_one
+
+    base = setup(sens_study, method="morris", samples=20)
+    su = _small(base, ["link1.dalpha", "link5.dtheta", "link4.da"])
+    from SALib.sample import morris as ms
+
+    U = ms.sample(su.problem, 20, num_levels=4, seed=5)
+    X = np.column_stack([inp.ppf(U[:, j], bounded=True) for j, inp in enumerate(su.inputs)])
+    y = evaluate(su, X)["none"]["max_gap"]
+    out = _morris_one((su.problem, U, y, 100, 0.95, 4, 5))
+    np.testing.assert_allclose(out["ee_check"], out["mu_star"], rtol=1e-12)
+
+
+def test_same_seed_same_indices_other_seed_differs(sens_study):
+    names = ["link1.dalpha", "link5.dtheta", "link4.da", "link6.dbeta"]
+    su = _small(setup(sens_study, samples=64), names, outputs=("max_gap", "axial"))
+    a = run_sensitivity(su).to_dict()["modes"]
+    b = run_sensitivity(su).to_dict()["modes"]
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    c = run_sensitivity(replace(su, seed=su.seed + 1)).to_dict()["modes"]
+    assert c["none"]["max_gap"]["ranking"][0]["ST"] != a["none"]["max_gap"]["ranking"][0]["ST"]
+
+
+def test_distributions_have_the_stated_spread():
+    from scipy import stats
+
+    u = (np.arange(200_000) + 0.5) / 200_000
+    for dist in ("uniform", "normal", "truncnorm", "triangular"):
+        inp = Input("p", "p", "static", 0, dist, 2.0, 3.0, "mm")
+        x = inp.ppf(u)
+        assert x.std() == pytest.approx(inp.std, rel=2e-3), dist
+        if dist != "normal":
+            assert x.min() >= -2.0 and x.max() <= 2.0
+    assert Input("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").std == 1.0
+    tn = stats.truncnorm(-3, 3, scale=1.0)
+    assert Input("p", "p", "static", 0, "truncnorm", 3.0, 3.0, "mm").std == pytest.approx(tn.std())
+    # Morris levels of a normal input stay inside ±t
+    b = Input("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").ppf(np.array([0.0, 1.0]), bounded=True)
+    np.testing.assert_allclose(b, [-3.0, 3.0])
+
+
+@pytest.fixture
+def sens_copy(tmp_path):
+    (tmp_path / "rigs").mkdir()
+    shutil.copy(ROOT / "data" / "rigs" / "zhou2022.toml", tmp_path / "rigs" / "rig.toml")
+    text = SENS.read_text().replace('rig = "../data/rigs/zhou2022.toml"', 'rig = "rigs/rig.toml"')
+    path = tmp_path / "sens.toml"
+    path.write_text(text)
+    return path
+
+
+BAD = [
+    ('parameter = "link1.dtheta"', 'parameter = "link9.dtheta"', "sensitivity.inputs[0].parameter", ["links 1..6", '"link9.dtheta"']),
+    ('parameter = "link1.dtheta"', 'parameter = "Z.dgamma"', "sensitivity.inputs[0].parameter", ["unknown parameter", '"Z.dgamma"']),
+    ('parameter = "link1.dtheta"', 'parameter = "spindle"', "sensitivity.inputs[0].parameter", ["unknown parameter", "joints: Z, X"]),
+    ('parameter = "link1.dtheta"', 'parameter = "link1.dalpha"', "sensitivity.inputs[2].parameter", ["already input 0"]),
+    ("tolerance_arcsec = 12.6", "tolerance_arcsec = -12.6", "sensitivity.inputs[0].tolerance_arcsec", ["greater than 0", "-12.6"]),
+    ("tolerance_arcsec = 12.6", "tolerance_mm = 12.6", "sensitivity.inputs[0].tolerance_mm", ["angle error", "12.6"]),
+    ("tolerance_arcsec = 12.6", "tolerance_arcsec = 12.6\ntolerance_deg = 0.1", "sensitivity.inputs[0]", ["exactly one", "tolerance_deg"]),
+    ("samples = 1024 ", "samples = 1000 ", "sensitivity.samples", ["power of two", "1000"]),
+    ('outputs = ["max_gap"', 'outputs = ["max_gapp"', "sensitivity.outputs[0]", ["max_gap", '"max_gapp"']),
+    ('distribution = "uniform"', 'distribution = "gauss"', "sensitivity.distribution", ["uniform", '"gauss"']),
+    ("morris_levels = 4", "morris_levels = 5", "sensitivity.morris_levels", ["even", "5"]),
+    ('fixed_part = "nominal"', 'fixed_part = "free"', "sensitivity.fixed_part", ["nominal", '"free"']),
+    ("bootstrap = 100 ", "bootstrap = 3 ", "sensitivity.bootstrap", ["10", "3"]),
+    ('modes = ["none", "II-2"]\noutputs', 'modes = ["none", "III"]\noutputs', "sensitivity.modes", ["II-K", '"III"']),
+    ("k = 3.0\n", "k = 0.0\n", "sensitivity.inputs[24].k", ["greater than 0"]),
+]
+
+
+@pytest.mark.parametrize("old, new, field, words", BAD, ids=[b[2] + ":" + b[1][:18] for b in BAD])
+def test_bad_sensitivity_field(sens_copy, old, new, field, words, capsys):
+    text = sens_copy.read_text()
+    assert old in text, old
+    sens_copy.write_text(text.replace(old, new, 1))
+    with pytest.raises(StudyFileError) as info:
+        setup(load_study(sens_copy))
+    msg = str(info.value)
+    assert msg.startswith(f"{sens_copy}: {field}"), msg
+    for w in words:
+        assert w in msg, msg
+    out = sens_copy.parent / "out"
+    assert main(["sensitivity", str(sens_copy), "-o", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip() == f"error: {msg}" and not out.exists()
+
+
+def test_samples_override_must_be_a_power_of_two(capsys):
+    assert main(["sensitivity", str(SENS), "--samples", "100", "-o", "/nonexistent/x"]) == 1
+    err = capsys.readouterr().err
+    assert "--samples" in err and "power of two" in err and "100" in err
+
+
+def test_study_without_sensitivity_table(capsys):
+    assert main(["sensitivity", str(ROOT / "studies" / "zhou2022.toml"), "-o", "/nonexistent/x"]) == 1
+    assert "no [sensitivity] table" in capsys.readouterr().err
+
+
+def test_cli_sobol_and_morris_end_to_end(tmp_path, capsys):
+    out = tmp_path / "sobol"
+    assert main(["sensitivity", str(SENS), "--samples", "32", "-o", str(out), "--no-progress", "--no-report"]) == 0
+    printed = capsys.readouterr().out
+    assert "[II-2] max(Δ): top contributors" in printed and "alpha" in printed
+    data = json.loads((out / "sensitivity.json").read_text())
+    assert data["method"] == "sobol" and data["samples"] == 32 and data["seed"] == 20221212
+    assert data["rows"] == 32 * 62 and len(data["inputs"]) == 30
+    e = data["modes"]["none"]["max_gap"]
+    assert {"ST", "ST_conf", "S1", "S1_conf", "linear_share"} <= set(e["ranking"][0])
+    assert [c["N"] for c in e["convergence"]] == [4, 8, 16, 32]
+    import pandas as pd
+
+    table = pd.read_csv(out / "sensitivity_sobol.csv")
+    first = table[(table["mode"] == "none") & (table["output"] == "max_gap")]
+    assert list(first["rank"][:3]) == [1, 2, 3] and first["ST"].is_monotonic_decreasing
+    assert set(data["timing_s"]) >= {"sampling", "model", "analysis"}
+    # Morris
+    out2 = tmp_path / "morris"
+    assert main(["sensitivity", str(SENS), "--method", "morris", "--samples", "10", "-o", str(out2),
+                 "--no-progress", "--no-report", "-q"]) == 0
+    m = json.loads((out2 / "sensitivity.json").read_text())
+    r = m["modes"]["II-2"]["max_gap"]["ranking"][0]
+    assert m["method"] == "morris" and m["rows"] == 10 * 31
+    assert r["alias"] == "alpha" and {"mu_star", "mu_star_conf", "mu", "mu_low", "sigma", "sigma_high"} <= set(r)
