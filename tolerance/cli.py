@@ -92,6 +92,27 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("-q", "--quiet", action="store_true", help="print only the output folder")
     sp.set_defaults(func=_cmd_sensitivity)
 
+    vp = sub.add_parser(
+        "validate", help="validate a simulation against CMM measurements of real dockings",
+        description="Compare measured dockings (CMM points, Eq. 18) per group with the study's simulation: "
+                    "deviation and decline rates, qualified rates, KS/AD/Welch/TOST tests, pass/fail per criterion.",
+    )
+    vp.add_argument("study", type=Path, help="study file (TOML) with the [validation] criteria")
+    vp.add_argument("--measurements", type=Path, required=True, metavar="FILE", help="measured points (CSV or Parquet)")
+    vp.add_argument("--simulation", type=Path, metavar="RUN_DIR",
+                    help="results folder of 'tolerance run' of the same study (default: simulate now)")
+    vp.add_argument("-o", "--output", type=Path, metavar="DIR", help="output folder (default runs/<study>-validation-<UTC time>)")
+    vp.add_argument("--samples", type=_samples, metavar="N", help="rotors of a simulation run now (overrides the study)")
+    vp.add_argument("--seed", type=_seed, metavar="S", help="seed of a simulation run now (overrides the study)")
+    vp.add_argument("--force", action="store_true", help="replace an existing output folder")
+    vp.add_argument("--check", action="store_true", help="exit with status 3 if any criterion fails")
+    vp.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
+    g = vp.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
+    vp.add_argument("-q", "--quiet", action="store_true", help="print only the output folder and the verdict")
+    vp.set_defaults(func=_cmd_validate)
+
     rp = sub.add_parser(
         "report", help="render the PDF report of a results folder",
         description="Re-render the accuracy report of a results folder from its saved results (nothing is recomputed).",
@@ -101,6 +122,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-pdf", dest="pdf", action="store_false", help="skip the PDF (with --html: HTML only)")
     rp.add_argument("--sensitivity", type=Path, metavar="SENS_DIR",
                     help="add the sensitivity section of a 'tolerance sensitivity' folder to an accuracy report")
+    rp.add_argument("--validation", type=Path, metavar="VAL_DIR",
+                    help="add the validation section of a 'tolerance validate' folder to an accuracy report")
     rp.set_defaults(func=_cmd_report)
     return p
 
@@ -143,13 +166,66 @@ def _cmd_sensitivity(args) -> int:
     return 0
 
 
+def _report_hook(args, out, errors):
+    def report(tmp):
+        from .report import write_report
+
+        try:
+            write_report(tmp, shown_as=out)
+        except Exception as exc:  # the results must survive a failed report
+            if args.debug:
+                raise
+            errors.append(str(exc) if isinstance(exc, ToleranceError) else f"{type(exc).__name__}: {exc}")
+
+    return report if args.report else None
+
+
+def _report_failed(out, errors) -> int:
+    print(f"error: report not written ({errors[0]}); the results are saved in {out}/; "
+          f"re-render with: tolerance report {out}", file=sys.stderr)
+    return 1
+
+
+def _cmd_validate(args) -> int:
+    from .io import check_output_dir
+    from .study import load_study
+    from .validation import run_validation, write_validation
+
+    study = load_study(args.study)
+    if not args.measurements.is_file():
+        raise ToleranceError(f"{args.measurements}: measurement file not found")
+    out = args.output
+    if out is None:
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+        out = Path("runs") / f"{study.name}-validation-{stamp}"
+    check_output_dir(out, force=args.force)
+    progress = args.progress
+    if progress is None:
+        progress = sys.stderr.isatty() and not args.quiet
+    result = run_validation(study, args.measurements, simulation=args.simulation, samples=args.samples,
+                            seed=args.seed, progress=progress)
+    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+    errors: list[str] = []
+    write_validation(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    if args.quiet:
+        print(out)
+        print("VERDICT: " + ("pass" if result.passed else "fail"))
+    else:
+        print(result.summary())
+        print(f"\nresults written to {out}/")
+    if errors:
+        return _report_failed(out, errors)
+    return 3 if args.check and not result.passed else 0
+
+
 def _cmd_report(args) -> int:
     from .report import write_report
 
     if not args.pdf and not args.html:
         print("error: nothing to write: --no-pdf without --html", file=sys.stderr)
         return 2
-    written = write_report(args.run_dir, html=args.html, pdf=args.pdf, sensitivity=args.sensitivity)
+    written = write_report(args.run_dir, html=args.html, pdf=args.pdf, sensitivity=args.sensitivity,
+                           validation=args.validation)
     for kind in ("pdf", "html"):
         if kind in written:
             print(written[kind])

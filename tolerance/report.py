@@ -486,7 +486,8 @@ def check_results(results: dict, where: str = RESULTS) -> None:
 
 
 def build_context(
-    run: RunFolder, figures: list[dict] | None = None, report_date: str | None = None, sensitivity: dict | None = None
+    run: RunFolder, figures: list[dict] | None = None, report_date: str | None = None, sensitivity: dict | None = None,
+    validation: dict | None = None,
 ) -> dict:
     """The template context of an accuracy report: formatted strings only."""
     res = run.results
@@ -506,6 +507,8 @@ def build_context(
     titles = [("conclusion", "Conclusion"), ("results", "Results"), ("figures", "Figures"), ("inputs", "Inputs")]
     if sensitivity is not None:
         titles.append(("sensitivity", "Sensitivity"))
+    if validation is not None:
+        titles.append(("validation", "Validation against measurements"))
     titles.append(("provenance", "Provenance"))
     sections = [{"id": k, "number": i, "title": t} for i, (k, t) in enumerate(titles, start=1)]
     ref = res.get("reference_mode")
@@ -540,6 +543,7 @@ def build_context(
         "input_tables": _rig_tables(study, run.rig_raw) + _scenario_tables(study, res),
         "provenance": _provenance(run),
         "sensitivity": sensitivity,
+        "validation": validation,
         "secno": {s["id"]: s["number"] for s in sections},
         "reproduce": (
             f"Reproduce: tolerance run {run.path / STUDY} -o NEW_DIR (the resolved study holds seed "
@@ -587,7 +591,8 @@ def make_figures(run: RunFolder) -> list[tuple[str, str, str, str]]:
 
 
 def render_html(
-    run: RunFolder, figure_dir: str = FIGURES, report_date: str | None = None, sensitivity: dict | None = None
+    run: RunFolder, figure_dir: str = FIGURES, report_date: str | None = None, sensitivity: dict | None = None,
+    validation: dict | None = None,
 ) -> tuple[str, list]:
     """HTML of the accuracy report and its figures ``[(file name, svg text)]``
     (referenced as ``figure_dir/<name>``); ``sensitivity`` (a loaded
@@ -603,12 +608,21 @@ def render_html(
         sens_ctx = sensitivity_context(
             sensitivity, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in sfigs])
         figs = figs + sfigs
+    val_ctx = None
+    if validation is not None:
+        from .validation_report import validation_context, validation_figures
+
+        vfigs = validation_figures(validation)
+        val_ctx = validation_context(
+            validation, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in vfigs])
+        figs = figs + vfigs
     context = build_context(
         run,
         figures=[{"src": f"{figure_dir}/{name}", "title": title, "caption": cap} for name, title, cap, _ in figs
-                 if not name.startswith(("sobol_", "convergence_", "morris_"))],
+                 if not name.startswith(("sobol_", "convergence_", "morris_", "validation_"))],
         report_date=report_date,
         sensitivity=sens_ctx,
+        validation=val_ctx,
     )
     return render_template(TEMPLATE, context), [(name, svg) for name, _, _, svg in figs]
 
@@ -648,9 +662,42 @@ def render_sensitivity_html(sens: dict, path: Path, figure_dir: str = FIGURES, r
     return render_template("sensitivity.html.j2", ctx), [(n, svg) for n, _, _, svg in figs]
 
 
+def _validation_provenance(val: dict, path: Path) -> list[dict]:
+    p = val.get("provenance", {})
+    rows = [
+        ("Study file", p.get("study_file") or "—", True),
+        ("Study file SHA-256", p.get("study_sha256") or "—", True),
+        ("Measurement file", p.get("measurements_file") or "—", True),
+        ("Measurement file SHA-256", p.get("measurements_sha256") or "—", True),
+        ("Simulation", f"{p.get('simulation', '?')} ({p.get('simulation_samples', '?'):,} rotors, seed "
+                       f"{p.get('simulation_seed', '?')})" if isinstance(p.get("simulation_samples"), int) else "—", True),
+        ("Run started (UTC)", p.get("started_utc", "—"), False),
+        ("Wall time", f"{p['wall_time_s']:.1f} s" if "wall_time_s" in p else "—", False),
+        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items() if v), False),
+        ("Command", " ".join(p["command"]) if p.get("command") else "Python API (run_validation)", True),
+        ("Results folder", str(path), True),
+    ]
+    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
+
+
+def render_validation_html(val: dict, path: Path, figure_dir: str = FIGURES, report_date: str | None = None):
+    from .validation_report import validation_context, validation_figures
+
+    figs = validation_figures(val)
+    ctx = {
+        "title": val["study"].get("title") or val["study"]["name"],
+        "report_date": report_date or _dt.date.today().isoformat(),
+        "tool_version": __version__,
+        "study": {"name": val["study"]["name"]},
+        "val": validation_context(val, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in figs]),
+        "provenance": _validation_provenance(val, path),
+    }
+    return render_template("validation.html.j2", ctx), [(n, svg) for n, _, _, svg in figs]
+
+
 def write_report(
     run_dir, *, html: bool = False, pdf: bool = True, out_dir=None, report_date=None, shown_as=None,
-    sensitivity=None,
+    sensitivity=None, validation=None,
 ) -> dict:
     """Render the report of a results folder; returns ``{"pdf": path, "html": path, "seconds": t}``.
 
@@ -663,6 +710,7 @@ def write_report(
     being assembled under a temporary name).
     """
     from .sensitivity_report import SENSITIVITY_JSON, load_sensitivity
+    from .validation_report import VALIDATION_JSON, load_validation
 
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
@@ -670,11 +718,14 @@ def write_report(
     shown = Path(shown_as) if shown_as is not None else run_dir
     if (run_dir / SENSITIVITY_JSON).is_file() and not (run_dir / RESULTS).is_file():
         text, figs = render_sensitivity_html(load_sensitivity(run_dir), shown, report_date=report_date)
+    elif (run_dir / VALIDATION_JSON).is_file() and not (run_dir / RESULTS).is_file():
+        text, figs = render_validation_html(load_validation(run_dir), shown, report_date=report_date)
     else:
         run = load_run(run_dir)
         run.path = shown
         sens = load_sensitivity(sensitivity) if sensitivity is not None else None
-        text, figs = render_html(run, report_date=report_date, sensitivity=sens)
+        val = load_validation(validation) if validation is not None else None
+        text, figs = render_html(run, report_date=report_date, sensitivity=sens, validation=val)
     fig_dir = out / FIGURES
     fig_dir.mkdir(parents=True, exist_ok=True)
     for name, svg in figs:

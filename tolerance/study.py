@@ -155,6 +155,23 @@ class _Sensitivity(Strict):
         return v
 
 
+_CRITERIA = Literal["deviation", "decline", "qualified", "equivalence", "ks", "anderson", "welch"]
+
+
+class _Validation(Strict):
+    """Acceptance criteria of an experiment-vs-simulation validation (docs/validation.md)."""
+
+    reference_group: str = "none"
+    criteria: list[_CRITERIA] = Field(default=["deviation", "decline", "qualified"], min_length=1)
+    indexes: list[Literal["max_gap", "std_gap"]] = Field(default=["max_gap", "std_gap"], min_length=1)
+    deviation_max: float = Field(default=0.20, gt=0)
+    decline_deviation_max_pts: float = Field(default=5.0, gt=0)
+    qualified_rate_min: float = Field(default=0.95, gt=0, le=1)
+    equivalence_margin: float = Field(default=0.20, gt=0, lt=1)
+    alpha: float = Field(default=0.05, gt=0, lt=0.5)
+    confidence: float = Field(default=0.95, gt=0, lt=1)
+
+
 class _StudyFile(Strict):
     study: _StudyMeta
     scenario: _Scenario
@@ -164,6 +181,7 @@ class _StudyFile(Strict):
     output: _Output = _Output()
     report: _Report = _Report()
     sensitivity: _Sensitivity | None = None
+    validation: _Validation = _Validation()
 
 
 # --------------------------------------------------------------------------- model
@@ -192,6 +210,7 @@ class Study:
     qualified_rate_target: float = 0.95  #: fraction, for the report's conclusion
     histogram_bins: int = 70
     sensitivity: object | None = None  #: the validated [sensitivity] table (see tolerance.sensitivity)
+    validation: object | None = None  #: the validated [validation] table (see tolerance.validation)
     path: str | None = None
     sha256: str | None = None
     raw: dict = field(default_factory=dict, repr=False)  #: the file's contents
@@ -298,6 +317,7 @@ def study_from_dict(data: dict, *, base_dir=".", path=None) -> Study:
         qualified_rate_target=spec.report.qualified_rate_target,
         histogram_bins=spec.report.histogram_bins,
         sensitivity=spec.sensitivity,
+        validation=spec.validation,
         path=str(path) if path is not None else None,
         raw=copy.deepcopy(data),
     )

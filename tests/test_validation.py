@@ -1,0 +1,251 @@
+"""Validation: Eq. 18 vs Eq. 3, measurement-file checks, comparison statistics, verdicts, CLI."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from tolerance.cli import main
+from tolerance.docking import gap_indexes, gaps, measured_gaps
+from tolerance.errors import DataFileError
+from tolerance.measurements import load_measurements
+from tolerance.study import load_study
+from tolerance.validation import Simulation, compare
+
+from .conftest import ROOT, STUDY_FILE
+
+BENCH = ROOT / "data" / "measurements" / "zhou2022-bench-synthetic.csv"
+HEADER = "group,docking,point,fixed_x_mm,fixed_y_mm,fixed_z_mm,work_x_mm,work_y_mm,work_z_mm"
+
+
+@pytest.fixture(scope="module")
+def study():
+    return load_study(STUDY_FILE)
+
+
+def _points_from_pose(rig, scenario, rng, standoff):
+    """CMM points of one docking with a known pose error E = tT⁻¹·T_W (tT = T_F·Trans(z, −s))."""
+    from tolerance.kinematics import exp_se3
+    from tolerance.simulation import targets
+
+    T_F = targets(rig, scenario, rng.standard_normal((1, 6)))[0]
+    tT = T_F.copy()
+    tT[:3, 3] -= standoff * tT[:3, 2]
+    eps = np.array([0.01, -0.02, 0.03, 1e-4, -2e-4, 3e-4]) * rng.uniform(0.5, 1.5, 6)
+    E = exp_se3(eps)
+    T_W = tT @ E
+    p = scenario.circle.points()
+    return (T_F @ p.T).T[:, :3], (T_W @ p.T).T[:, :3], T_F[:3, 2], E
+
+
+@pytest.mark.parametrize("standoff", [0.0, 2.0, -1.5])
+def test_eq18_equals_eq3_for_a_known_pose(study, standoff):
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        QF, QW, axis, E = _points_from_pose(study.rig, study.scenario, rng, standoff)
+        exp = measured_gaps(QF, QW, axis=axis, standoff=standoff)
+        sim = gaps(E, study.scenario.circle, "axial")
+        np.testing.assert_allclose(exp, sim, atol=1e-9)
+
+
+def _write(path, rows, header=HEADER):
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def _docking_rows(group, docking, QF, QW, n=12, skip=()):
+    out = []
+    for j in range(n):
+        if j + 1 in skip:
+            continue
+        out.append(f"{group},{docking},{j + 1}," + ",".join(f"{v:.6f}" for v in (*QF[j], *QW[j])))
+    return out
+
+
+@pytest.fixture
+def good_rows(study):
+    rng = np.random.default_rng(1)
+    rows, expect = [], []
+    for d in range(3):
+        QF, QW, axis, E = _points_from_pose(study.rig, study.scenario, rng, 0.0)
+        QF[:, :2] += 0  # axis ≈ +z: the file gives no axis column, so use the default n_F = +z
+        rows += _docking_rows("II-2", f"d{d}", QF, QW)
+        expect.append(gap_indexes(measured_gaps(QF, QW)))
+    return rows, expect
+
+
+def test_good_file_and_units(tmp_path, good_rows):
+    rows, expect = good_rows
+    m = load_measurements(_write(tmp_path / "m.csv", rows), n_points=12, groups=["none", "II-2"])
+    np.testing.assert_allclose(m.dockings["max_gap_mm"], [e[0] for e in expect], atol=2e-6)  # file keeps 1e-6 mm
+    np.testing.assert_allclose(m.dockings["std_gap_mm"], [e[1] for e in expect], atol=2e-6)
+    # the same file in µm gives the same gaps
+    um = []
+    for r in rows:
+        f = r.split(",")
+        um.append(",".join(f[:3] + [f"{1000 * float(v):.3f}" for v in f[3:]]))
+    header = HEADER.replace("_mm", "_um")
+    m2 = load_measurements(_write(tmp_path / "u.csv", um, header), n_points=12)
+    np.testing.assert_allclose(m2.dockings["max_gap_mm"], m.dockings["max_gap_mm"], atol=1e-6)
+
+
+BAD = [
+    # (edit function, words in the message)
+    (lambda rows: (HEADER.replace(",work_z_mm", ""), [",".join(r.split(",")[:-1]) for r in rows]), ["missing column work_z_mm"]),
+    (lambda rows: (HEADER, [",".join(rows[0].split(",")[:4] + ["abc"] + rows[0].split(",")[5:])] + rows[1:]),
+     ["line 2", "column fixed_y_mm", 'non-numeric value "abc"']),
+    (lambda rows: (HEADER, [",".join(rows[3].split(",")[:8] + ["nan"])] + rows[:3] + rows[4:]),
+     ["line 2", "column work_z_mm", "NaN"]),
+    (lambda rows: (HEADER, rows[:5] + rows[6:]), ["docking 'd0'", "has 11 points, expected 12", "missing point(s) 6"]),
+    (lambda rows: (HEADER, rows + [rows[0]]), ["duplicate point 1", "docking 'd0'", "lines 2, 38"]),
+    (lambda rows: (HEADER, [r.replace("II-2,", "II-9,", 1) for r in rows]), ["column group", '"II-9"', "not a mode"]),
+    (lambda rows: (HEADER, [r.replace(",1,", ",0,", 1) if r.split(",")[2] == "1" else r for r in rows]),
+     ["column point", "whole number ≥ 1"]),
+]
+
+
+@pytest.mark.parametrize("edit, words", BAD, ids=["missing-column", "non-numeric", "nan", "wrong-count", "duplicate",
+                                                   "unknown-group", "bad-index"])
+def test_bad_measurement_files(tmp_path, good_rows, edit, words, capsys):
+    rows, _ = good_rows
+    header, new = edit(list(rows))
+    path = _write(tmp_path / "bad.csv", new, header)
+    with pytest.raises(DataFileError) as info:
+        load_measurements(path, n_points=12, groups=["none", "I", "II-1", "II-2", "II-3"])
+    msg = str(info.value)
+    assert msg.startswith(str(path)), msg
+    for w in words:
+        assert w in msg, msg
+    # command line: one error line, exit 1, nothing written
+    out = tmp_path / "out"
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(path), "-o", str(out), "--samples", "500",
+                 "--no-report", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Traceback" not in err and not out.exists()
+
+
+def test_per_docking_standoff_must_be_constant(tmp_path, good_rows):
+    rows, _ = good_rows
+    new = [r + (",2.0" if i else ",1.0") for i, r in enumerate(rows)]
+    path = _write(tmp_path / "s.csv", new, HEADER + ",standoff_mm")
+    with pytest.raises(DataFileError, match=r"line 3: column standoff_mm: differs within docking 'd0'"):
+        load_measurements(path, n_points=12)
+
+
+def _sim(n=4000, seed=0, shift=1.0):
+    rng = np.random.default_rng(seed)
+    samples, modes = {}, {}
+    for g, scale in (("none", 0.08), ("II-2", 0.026)):
+        mx = rng.gamma(9.0, scale / 9.0, n)
+        sd = mx / 3.1 * rng.uniform(0.9, 1.1, n)
+        samples[g] = {"max": mx, "std": sd}
+    from tolerance.statistics import mode_statistics
+
+    st = mode_statistics({g: {"max": v["max"], "std": v["std"]} for g, v in samples.items()}, threshold=0.08)
+    modes = {g: s.to_dict() for g, s in st.items()}
+    results = {"modes": modes, "samples": n, "seed": seed, "threshold_mm": 0.08}
+    return Simulation(results, samples, "test")
+
+
+def test_group_equal_to_the_simulation_passes_every_criterion(study):
+    sim = _sim()
+    spec = replace_spec(study.validation, criteria=["deviation", "decline", "qualified", "equivalence", "ks",
+                                                    "anderson", "welch"], qualified_rate_min=0.5)
+    measured = {g: (v["max"], v["std"]) for g, v in sim.samples.items()}
+    res = compare(measured, sim, spec, threshold=0.08)
+    assert res["passed"], [v["text"] for v in res["verdicts"] if not v["passed"]]
+    assert {v["criterion"] for v in res["verdicts"]} == {"deviation", "decline", "qualified", "equivalence", "ks",
+                                                          "anderson", "welch"}
+
+
+def replace_spec(spec, **kw):
+    return spec.model_copy(update=kw)
+
+
+def test_shifted_group_fails_the_deviation_criterion(study):
+    sim = _sim()
+    measured = {g: (1.3 * v["max"], 1.3 * v["std"]) for g, v in sim.samples.items()}
+    res = compare(measured, sim, study.validation, threshold=0.08)
+    dev = [v for v in res["verdicts"] if v["criterion"] == "deviation"]
+    assert dev and all(not v["passed"] for v in dev)
+    assert all(v["value"] == pytest.approx(0.3) for v in dev)
+    # the decline rates are unchanged by a common 30 % shift: that criterion still passes
+    assert all(v["passed"] for v in res["verdicts"] if v["criterion"] == "decline")
+    assert not res["passed"]
+
+
+def test_statistics_against_scipy_and_statsmodels_directly(study):
+    from statsmodels.stats.proportion import proportion_confint
+    from statsmodels.stats.weightstats import ttost_ind
+
+    sim = _sim(seed=3)
+    rng = np.random.default_rng(9)
+    x = rng.gamma(9.0, 0.03 / 9.0, 50)
+    xr = rng.gamma(9.0, 0.085 / 9.0, 50)
+    measured = {"none": (xr, xr / 3), "II-2": (x, x / 3)}
+    res = compare(measured, sim, study.validation, threshold=0.08)
+    e = res["groups"]["II-2"]["max_gap_mm"]
+    y = sim.samples["II-2"]["max"]
+    # hand-computed deviation and decline rates
+    sm = sim.results["modes"]["II-2"]["max_gap_mm"]["mean"]
+    assert e["deviation_rate"] == pytest.approx(abs(x.mean() - sm) / sm, rel=1e-12)
+    assert e["decline_measured_pct"] == pytest.approx(100 * (1 - x.mean() / xr.mean()), rel=1e-12)
+    ds = 100 * (1 - sm / sim.results["modes"]["none"]["max_gap_mm"]["mean"])
+    assert e["decline_simulated_pct"] == pytest.approx(ds, rel=1e-12)
+    assert e["decline_deviation_pts"] == pytest.approx(abs(e["decline_measured_pct"] - ds), rel=1e-12)
+    # t-interval of the measured mean
+    lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
+    np.testing.assert_allclose(e["measured"]["mean_ci"], [lo, hi], rtol=1e-12)
+    t = e["tests"]
+    assert t["ks"]["pvalue"] == pytest.approx(stats.ks_2samp(x, y).pvalue, rel=1e-12)
+    assert t["welch"]["pvalue"] == pytest.approx(stats.ttest_ind(x, y, equal_var=False).pvalue, rel=1e-12)
+    with pytest.warns(UserWarning, match="p-value"):  # scipy caps the AD p-value and says so
+        ad = stats.anderson_ksamp([x, y], variant="midrank")
+    assert t["anderson"]["statistic"] == pytest.approx(ad.statistic, rel=1e-12)
+    assert t["anderson"]["pvalue"] == pytest.approx(ad.pvalue, rel=1e-12)
+    p = ttost_ind(x, y, -0.2 * y.mean(), 0.2 * y.mean(), usevar="unequal")[0]
+    assert t["equivalence"]["pvalue"] == pytest.approx(p, rel=1e-12)
+    q = res["groups"]["II-2"]["qualified"]
+    k = int((x <= 0.08).sum())
+    assert q["count"] == k
+    np.testing.assert_allclose(q["ci"], proportion_confint(k, 50, alpha=0.05, method="beta"), rtol=1e-12)
+    assert q["ci"][0] == pytest.approx(stats.beta.ppf(0.025, k, 50 - k + 1) if k else 0.0, rel=1e-9)
+
+
+def test_bench_data_set_is_labelled_synthetic_and_complete():
+    m = load_measurements(BENCH, n_points=12)
+    assert any("SYNTHETIC" in c for c in m.comments)
+    assert m.dockings.groupby("group").size().to_dict() == {"none": 50, "I": 50, "II-1": 50, "II-2": 50}
+    assert (m.dockings["standoff_mm"] == 2.0).all()
+
+
+def test_validate_cli_end_to_end(tmp_path, capsys):
+    sim = tmp_path / "sim"
+    assert main(["run", str(STUDY_FILE), "-o", str(sim), "--samples", "20000", "--no-progress", "--no-report", "-q"]) == 0
+    out = tmp_path / "val"
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--simulation", str(sim), "-o", str(out),
+                 "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "VERDICT" in printed and "deviation" in printed
+    v = json.loads((out / "validation.json").read_text())
+    assert set(v["groups"]) == {"none", "I", "II-1", "II-2"} and v["simulation"]["samples"] == 20000
+    assert v["settings"]["qualified_rate_min"] == 0.98
+    for g in v["groups"].values():
+        assert math.isfinite(g["max_gap_mm"]["deviation_rate"]) and g["n"] == 50
+    assert (out / "report.pdf").is_file() and (out / "validation_table.csv").is_file()
+    assert {p.name for p in (out / "figures").iterdir()} == {"validation_means.svg", "validation_declines.svg",
+                                                             "validation_ecdf.svg"}
+    pypdf = pytest.importorskip("pypdf")
+    text = "\n".join(p.extract_text() for p in pypdf.PdfReader(out / "report.pdf").pages)
+    assert "SYNTHETIC DATA" in text and "Validation report" in text
+    assert f"{100 * v['groups']['II-1']['max_gap_mm']['deviation_rate']:.1f}" in text
+    # --check turns a failed criterion into exit status 3
+    strict = tmp_path / "strict.toml"
+    strict.write_text(STUDY_FILE.read_text().replace('rig = "../data/rigs/zhou2022.toml"',
+                                                     f'rig = "{ROOT / "data" / "rigs" / "zhou2022.toml"}"')
+                      .replace("deviation_max = 0.20", "deviation_max = 0.01"))
+    assert main(["validate", str(strict), "--measurements", str(BENCH), "--simulation", str(sim), "-o",
+                 str(tmp_path / "v2"), "--no-report", "--check", "-q"]) == 3
+    assert "VERDICT: fail" in capsys.readouterr().out

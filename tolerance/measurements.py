@@ -1,0 +1,281 @@
+"""CMM measurements of real dockings: reading, checking, and gaps by Eq. 18.
+
+The file format (``docs/measurements.md``) is long form, one row per measuring
+point, CSV (leading ``#`` lines are comments) or Parquet:
+
+============================  ==========================================================
+column                        meaning
+============================  ==========================================================
+``group``                     compensation mode of the docking (``none``, ``I``, ``II-2`` …)
+``docking``                   docking id, unique within its group
+``point``                     measuring-point index 1..n
+``fixed_x_mm`` … ``_z_mm``    point probed on the fixed part's end face (``_um`` allowed)
+``work_x_mm`` … ``_z_mm``     the same point on the workpiece's end face
+``standoff_mm`` (optional)    commanded stand-off s of the measured step (default 0)
+``fixed_axis_x/_y/_z`` (opt.) fixed part's axis direction n_F in CMM axes (default +z)
+``timestamp``, ``notes``      optional, carried through
+============================  ==========================================================
+
+Per-docking columns must be constant within a docking. Every problem is an error
+that names the file, the row (file line for CSV) and the column; nothing is dropped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .docking import gap_indexes, measured_gaps
+from .errors import DataFileError
+
+__all__ = ["Measurements", "load_measurements", "POINT_COLUMNS"]
+
+POINT_COLUMNS = tuple(f"{side}_{ax}" for side in ("fixed", "work") for ax in "xyz")
+_LENGTH_UNITS = {"mm": 1.0, "um": 1e-3}
+_AXIS = ("fixed_axis_x", "fixed_axis_y", "fixed_axis_z")
+_TEXT_OPTIONAL = ("timestamp", "notes")
+_MAX_LISTED = 5
+
+
+@dataclass
+class Measurements:
+    """Checked measurements and their per-docking gap indexes (mm)."""
+
+    path: str
+    sha256: str
+    comments: list[str]
+    n_points: int
+    dockings: object  #: pandas DataFrame, one row per docking (group, docking, max_gap_mm, std_gap_mm, …)
+    gaps: np.ndarray  #: ``(D, n)`` gaps Δ_j (mm), rows in the order of ``dockings``
+
+    @property
+    def groups(self) -> list[str]:
+        return list(dict.fromkeys(self.dockings["group"]))
+
+    def group(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(max(Δ), σ(Δ))`` per docking of group ``name``."""
+        d = self.dockings[self.dockings["group"] == name]
+        return d["max_gap_mm"].to_numpy(), d["std_gap_mm"].to_numpy()
+
+
+def _rows(where, idx) -> str:
+    idx = list(idx)
+    text = ", ".join(str(i) for i in idx[:_MAX_LISTED])
+    return text + (f" and {len(idx) - _MAX_LISTED} more" if len(idx) > _MAX_LISTED else "")
+
+
+def _read(path: Path):
+    """The raw table as strings, the leading comment lines, and a row → position map."""
+    import pandas as pd
+
+    if not path.is_file():
+        raise DataFileError(f"{path}: measurement file not found")
+    suffix = path.suffix.lower()
+    if suffix == ".parquet":
+        try:
+            frame = pd.read_parquet(path)
+        except Exception as exc:
+            raise DataFileError(f"{path}: cannot be read as Parquet ({exc})") from None
+        return frame, [], "row", 1
+    if suffix not in (".csv", ".txt"):
+        raise DataFileError(f"{path}: unknown measurement format {suffix!r} (use .csv or .parquet)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"{path}: not UTF-8 text ({exc})") from None
+    lines = text.splitlines()
+    comments = []
+    for line in lines:
+        if line.startswith("#"):
+            comments.append(line[1:].strip())
+        else:
+            break
+    import io
+
+    try:
+        frame = pd.read_csv(io.StringIO("\n".join(lines[len(comments):])), dtype=str, keep_default_na=False,
+                            skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise DataFileError(f"{path}: not a readable CSV table ({exc})") from None
+    # first data row is on file line len(comments) + 2 (after the header line)
+    return frame, comments, "line", len(comments) + 2
+
+
+def _numeric(frame, col: str, path: Path, label: str, first: int):
+    """Column as float; non-numeric values and NaNs are errors naming rows."""
+    import pandas as pd
+
+    raw = frame[col]
+    if raw.dtype == object or pd.api.types.is_string_dtype(raw):
+        text = raw.astype(str).str.strip()
+        values = pd.to_numeric(text, errors="coerce")
+        empty = text.isin(["", "nan", "NaN", "NA", "null"])
+        bad = values.isna() & ~empty
+        if bad.any():
+            rows = [first + i for i in np.flatnonzero(bad.to_numpy())]
+            example = text[bad].iloc[0]
+            raise DataFileError(
+                f"{path}: {label} {_rows(path, rows)}: column {col}: non-numeric value \"{example}\""
+            )
+    else:
+        values = pd.to_numeric(raw, errors="coerce")
+    values = values.to_numpy(dtype=float)
+    nan = ~np.isfinite(values)
+    if nan.any():
+        rows = [first + i for i in np.flatnonzero(nan)]
+        raise DataFileError(
+            f"{path}: {label} {_rows(path, rows)}: column {col}: missing or non-finite value (NaN); "
+            f"{int(nan.sum())} such row(s); fix or remove the docking explicitly"
+        )
+    return values
+
+
+def _unit_column(frame, base: str, path: Path) -> tuple[str, float]:
+    found = [(f"{base}_{u}", f) for u, f in _LENGTH_UNITS.items() if f"{base}_{u}" in frame.columns]
+    if not found:
+        raise DataFileError(f"{path}: missing column {base}_mm (point coordinates in mm; {base}_um also accepted)")
+    if len(found) > 1:
+        raise DataFileError(f"{path}: column {base} given twice ({', '.join(c for c, _ in found)})")
+    return found[0]
+
+
+def load_measurements(path, *, n_points: int | None = None, groups=None) -> Measurements:
+    """Read and check a measurement file; compute Eq. 18 gaps and Eq. 4 indexes.
+
+    Parameters
+    ----------
+    n_points : int, optional
+        Points per docking the study's measuring circle has; every docking must have
+        exactly these (default: the count of the first docking).
+    groups : iterable of str, optional
+        Allowed group names (the simulation's modes).
+    """
+    import pandas as pd
+
+    path = Path(path)
+    frame, comments, label, first = _read(path)
+    if frame.empty:
+        raise DataFileError(f"{path}: no data rows")
+    frame.columns = [str(c).strip() for c in frame.columns]
+    for col in ("group", "docking", "point"):
+        if col not in frame.columns:
+            raise DataFileError(f"{path}: missing column {col!r} (columns: {', '.join(frame.columns)})")
+    dup_cols = frame.columns[frame.columns.duplicated()].tolist()
+    if dup_cols:
+        raise DataFileError(f"{path}: duplicate column(s) {', '.join(dup_cols)}")
+    coords = {}
+    for base in POINT_COLUMNS:
+        col, factor = _unit_column(frame, base, path)
+        coords[base] = _numeric(frame, col, path, label, first) * factor
+
+    group = frame["group"].astype(str).str.strip()
+    if (group == "").any():
+        rows = [first + i for i in np.flatnonzero((group == "").to_numpy())]
+        raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column group: empty value")
+    if groups is not None:
+        allowed = list(groups)
+        bad = ~group.isin(allowed)
+        if bad.any():
+            rows = [first + i for i in np.flatnonzero(bad.to_numpy())]
+            raise DataFileError(
+                f"{path}: {label} {_rows(path, rows)}: column group: \"{group[bad].iloc[0]}\" is not a mode of the "
+                f"simulation ({', '.join(allowed)})"
+            )
+    docking = frame["docking"].astype(str).str.strip()
+    if (docking == "").any():
+        rows = [first + i for i in np.flatnonzero((docking == "").to_numpy())]
+        raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column docking: empty value")
+    point = _numeric(frame, "point", path, label, first)
+    if np.any(point != np.round(point)) or np.any(point < 1):
+        i = int(np.flatnonzero((point != np.round(point)) | (point < 1))[0])
+        raise DataFileError(f"{path}: {label} {first + i}: column point: must be a whole number ≥ 1; got {frame['point'].iloc[i]}")
+    point = point.astype(int)
+
+    key = pd.DataFrame({"group": group, "docking": docking, "point": point})
+    dup = key.duplicated(keep=False).to_numpy()
+    if dup.any():
+        i = int(np.flatnonzero(dup)[0])
+        same = np.flatnonzero(dup & (key["group"] == key["group"].iloc[i]).to_numpy()
+                              & (key["docking"] == key["docking"].iloc[i]).to_numpy()
+                              & (key["point"] == key["point"].iloc[i]).to_numpy())
+        raise DataFileError(
+            f"{path}: {label}s {_rows(path, [first + j for j in same])}: duplicate point {point[i]} of docking "
+            f"{docking.iloc[i]!r} in group {group.iloc[i]!r}"
+        )
+
+    ids = list(dict.fromkeys(zip(group, docking, strict=True)))
+    rows_of: dict[tuple, list[int]] = {k: [] for k in ids}
+    for i, k in enumerate(zip(group, docking, strict=True)):
+        rows_of[k].append(i)
+    n = n_points if n_points is not None else len(rows_of[ids[0]])
+    for k in ids:
+        r = rows_of[k]
+        pts = sorted(point[r])
+        if len(r) != n or pts != list(range(1, n + 1)):
+            missing = sorted(set(range(1, n + 1)) - set(pts))
+            extra = sorted(set(pts) - set(range(1, n + 1)))
+            detail = (f"has {len(r)} points, expected {n}" if len(r) != n else "has the wrong point indices")
+            if missing:
+                detail += f"; missing point(s) {', '.join(map(str, missing[:_MAX_LISTED]))}"
+            if extra:
+                detail += f"; point(s) out of range 1..{n}: {', '.join(map(str, extra[:_MAX_LISTED]))}"
+            raise DataFileError(
+                f"{path}: {label}s {first + r[0]}–{first + r[-1]}: docking {k[1]!r} of group {k[0]!r} {detail}"
+            )
+
+    standoff = np.zeros(len(frame))
+    scol = [c for c in ("standoff_mm", "standoff_um") if c in frame.columns]
+    if len(scol) > 1:
+        raise DataFileError(f"{path}: column standoff given twice ({', '.join(scol)})")
+    if scol:
+        standoff = _numeric(frame, scol[0], path, label, first) * _LENGTH_UNITS[scol[0].rsplit("_", 1)[1]]
+    axis = np.tile([0.0, 0.0, 1.0], (len(frame), 1))
+    present = [c for c in _AXIS if c in frame.columns]
+    if present and len(present) != 3:
+        raise DataFileError(f"{path}: give all of {', '.join(_AXIS)} or none; got {', '.join(present)}")
+    if present:
+        axis = np.column_stack([_numeric(frame, c, path, label, first) for c in _AXIS])
+        norm = np.linalg.norm(axis, axis=1)
+        if np.any(norm == 0):
+            i = int(np.flatnonzero(norm == 0)[0])
+            raise DataFileError(f"{path}: {label} {first + i}: columns fixed_axis_x/_y/_z: zero vector")
+
+    per_docking = {"standoff": standoff, "axis": axis}
+    for name, values in per_docking.items():
+        for k in ids:
+            r = rows_of[k]
+            v = values[r]
+            diff = np.any(v != v[0], axis=-1) if v.ndim > 1 else v != v[0]
+            if diff.any():
+                j = r[int(np.argmax(diff))]
+                col = scol[0] if name == "standoff" else "fixed_axis_x/_y/_z"
+                raise DataFileError(
+                    f"{path}: {label} {first + j}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
+                    "(a per-docking value must be the same on all its points)"
+                )
+
+    order = np.array([sorted(rows_of[k], key=lambda i: point[i]) for k in ids])  # (D, n)
+    qf = np.stack([coords["fixed_x"], coords["fixed_y"], coords["fixed_z"]], axis=-1)[order]
+    qw = np.stack([coords["work_x"], coords["work_y"], coords["work_z"]], axis=-1)[order]
+    first_row = order[:, 0]
+    gaps = measured_gaps(qf, qw, axis=axis[first_row], standoff=standoff[first_row])
+    mx, sd = gap_indexes(gaps)
+    out = pd.DataFrame({
+        "group": [k[0] for k in ids],
+        "docking": [k[1] for k in ids],
+        "points": n,
+        "standoff_mm": standoff[first_row],
+        "max_gap_mm": mx,
+        "std_gap_mm": sd,
+        "first_" + label: first + order.min(axis=1),
+    })
+    for col in _TEXT_OPTIONAL:
+        if col in frame.columns:
+            out[col] = frame[col].astype(str).to_numpy()[first_row]
+    return Measurements(
+        path=str(path), sha256=hashlib.sha256(path.read_bytes()).hexdigest(), comments=comments,
+        n_points=n, dockings=out, gaps=gaps,
+    )
