@@ -233,3 +233,32 @@ def test_cli_sobol_and_morris_end_to_end(tmp_path, capsys):
     r = m["modes"]["II-2"]["max_gap"]["ranking"][0]
     assert m["method"] == "morris" and m["rows"] == 10 * 31
     assert r["alias"] == "alpha" and {"mu_star", "mu_star_conf", "mu", "mu_low", "sigma", "sigma_high"} <= set(r)
+
+
+def test_fixed_part_as_inputs_adds_six_pose_inputs(sens_study):
+    from tolerance.study import study_from_dict
+
+    raw = sens_study.raw
+    raw = {**raw, "sensitivity": {**raw["sensitivity"], "fixed_part": "inputs"}}
+    st = study_from_dict(raw, base_dir=SENS.parent, path=SENS)
+    su = setup(st, samples=16)
+    pose = [i for i in su.inputs if i.kind == "fixed_part"]
+    assert [i.name for i in pose] == [f"fixed_part.{a}" for a in ("x", "y", "z", "alpha", "beta", "gamma")]
+    assert pose[0].std == pytest.approx(st.scenario.sigma_position)
+    assert pose[3].std == pytest.approx(st.scenario.sigma_tilt)
+    # a fixed-part offset moves the target, and the uncompensated docking follows it: the gaps barely change
+    X = np.zeros((2, len(su.inputs)))
+    X[1, [su.inputs.index(i) for i in pose]] = [i.std for i in pose]
+    y = evaluate(replace(su, outputs=("max_gap",)), X)["none"]["max_gap"]
+    assert y[1] == pytest.approx(y[0], abs=2e-3)
+
+
+def test_morris_folder_report_renders(tmp_path):
+    from tolerance.report import write_report
+
+    out = tmp_path / "m"
+    assert main(["sensitivity", str(SENS), "--method", "morris", "--samples", "6", "-o", str(out),
+                 "--no-progress", "--no-report", "-q"]) == 0
+    written = write_report(out, html=True, pdf=False)
+    html = written["html"].read_text()
+    assert "Morris" in html and "μ*" in html and (out / "figures" / "morris_none.svg").is_file()
