@@ -143,27 +143,12 @@ def _cmd_sensitivity(args) -> int:
         progress = sys.stderr.isatty() and not args.quiet
     result = run_sensitivity(su, workers=args.workers, progress=progress)
     result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
-    report_error = []
-
-    def report(tmp):
-        from .report import write_report
-
-        try:
-            write_report(tmp, shown_as=out)
-        except Exception as exc:  # the results must survive a failed report
-            if args.debug:
-                raise
-            report_error.append(str(exc) if isinstance(exc, ToleranceError) else f"{type(exc).__name__}: {exc}")
-
-    write_sensitivity(result, out, force=args.force, extra_files=report if args.report else None)
+    errors: list[str] = []
+    write_sensitivity(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     print(out if args.quiet else result.summary(top=args.top))
     if not args.quiet:
         print(f"\nresults written to {out}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
-    if report_error:
-        print(f"error: report not written ({report_error[0]}); the results are saved in {out}/; "
-              f"re-render with: tolerance report {out}", file=sys.stderr)
-        return 1
-    return 0
+    return _report_failed(out, errors) if errors else 0
 
 
 def _report_hook(args, out, errors):
@@ -251,27 +236,11 @@ def _cmd_run(args) -> int:
         workers=args.workers, engine=args.engine, progress=progress,
     )
     result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
-    report_error = []
-
-    def report(tmp):
-        from .report import write_report
-
-        try:
-            write_report(tmp, shown_as=out)
-        except Exception as exc:  # the results must survive a failed report
-            if args.debug:
-                raise
-            report_error.append(f"{type(exc).__name__}: {exc}" if not isinstance(exc, ToleranceError) else str(exc))
-
-    write_run(result, out, force=args.force, extra_files=report if args.report else None)
-    if report_error:
+    errors: list[str] = []
+    write_run(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    if errors:
         print(result.summary() if not args.quiet else out)
-        print(
-            f"error: report not written ({report_error[0]}); the results are saved in {out}/; "
-            f"re-render with: tolerance report {out}",
-            file=sys.stderr,
-        )
-        return 1
+        return _report_failed(out, errors)
     if args.quiet:
         print(out)
     else:

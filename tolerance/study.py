@@ -74,20 +74,22 @@ class _Errors(Strict):
     static_scale: float = Field(default=1.0, ge=0)
 
 
+def _check_modes(v: list[str]) -> list[str]:
+    """Every name parses as a mode ("none", "I", "II-K"); none repeats."""
+    for name in v:
+        parse_mode(name)
+    if len(set(v)) != len(v):
+        raise ValueError("modes must not repeat")
+    return v
+
+
 class _Compensation(Strict):
     modes: list[str] = Field(default=["none", "I", "II-1", "II-2", "II-3"], min_length=1)
     kappa: float = 1.0
     lambda_: float = Field(default=1.0, alias="lambda")
     exclude_beta: bool = False
 
-    @field_validator("modes")
-    @classmethod
-    def _modes(cls, v):
-        for name in v:
-            parse_mode(name)
-        if len(set(v)) != len(v):
-            raise ValueError("modes must not repeat")
-        return v
+    _modes = field_validator("modes")(classmethod(lambda cls, v: _check_modes(v)))
 
 
 class _Output(Strict):
@@ -145,14 +147,7 @@ class _Sensitivity(Strict):
     seed: int | None = Field(default=None, ge=0, le=MAX_SEED)
     inputs: list[_SensInput] = Field(min_length=1)
 
-    @field_validator("modes")
-    @classmethod
-    def _modes(cls, v):
-        for name in v:
-            parse_mode(name)
-        if len(set(v)) != len(v):
-            raise ValueError("modes must not repeat")
-        return v
+    _modes = field_validator("modes")(classmethod(lambda cls, v: _check_modes(v)))
 
 
 _CRITERIA = Literal["deviation", "decline", "qualified", "equivalence", "ks", "anderson", "welch"]
