@@ -184,7 +184,10 @@ BAD = [
 def test_bad_sensitivity_field(sens_copy, old, new, field, words, capsys):
     text = sens_copy.read_text()
     assert old in text, old
-    sens_copy.write_text(text.replace(old, new, 1))
+    text = text.replace(old, new, 1)
+    if field == "sensitivity.morris_levels":  # the grid only matters for Morris
+        text = text.replace('method = "sobol"', 'method = "morris"', 1)
+    sens_copy.write_text(text)
     with pytest.raises(StudyFileError) as info:
         setup(load_study(sens_copy))
     msg = str(info.value)
@@ -262,3 +265,20 @@ def test_morris_folder_report_renders(tmp_path):
     written = write_report(out, html=True, pdf=False)
     html = written["html"].read_text()
     assert "Morris" in html and "μ*" in html and (out / "figures" / "morris_none.svg").is_file()
+
+
+def test_sensitivity_folder_records_overrides(tmp_path):
+    import tomllib
+
+    out = tmp_path / "m"
+    assert main(["sensitivity", str(SENS), "--method", "morris", "--samples", "5", "--seed", "9", "-o", str(out),
+                 "--no-progress", "--no-report", "-q"]) == 0
+    resolved = tomllib.loads((out / "study.toml").read_text())["sensitivity"]
+    assert resolved["method"] == "morris" and resolved["morris_trajectories"] == 5 and resolved["seed"] == 9
+    data = json.loads((out / "sensitivity.json").read_text())
+    assert data["levels"] == 4
+    assert list(data["modes"]["none"]) == ["max_gap", "std_gap", "pass", "axial", "tilt_x", "tilt_y"]
+    # re-running the resolved study gives the same numbers
+    again = tmp_path / "again"
+    assert main(["sensitivity", str(out / "study.toml"), "-o", str(again), "--no-progress", "--no-report", "-q"]) == 0
+    assert json.loads((again / "sensitivity.json").read_text())["modes"] == data["modes"]

@@ -249,3 +249,56 @@ def test_validate_cli_end_to_end(tmp_path, capsys):
     assert main(["validate", str(strict), "--measurements", str(BENCH), "--simulation", str(sim), "-o",
                  str(tmp_path / "v2"), "--no-report", "--check", "-q"]) == 3
     assert "VERDICT: fail" in capsys.readouterr().out
+
+
+def test_line_numbers_survive_blank_lines_and_bad_rows(tmp_path, good_rows):
+    rows, _ = good_rows
+    bad = ",".join(rows[3].split(",")[:4] + ["x"] + rows[3].split(",")[5:])
+    text = "# comment\n" + HEADER + "\n" + rows[0] + "\n\n" + rows[1] + "\n" + rows[2] + "\n\n" + bad + "\n"
+    path = tmp_path / "b.csv"
+    path.write_text(text)
+    with pytest.raises(DataFileError, match=r"line 8: column fixed_y_mm: non-numeric value \"x\""):
+        load_measurements(path)
+    path.write_text(HEADER + "\n" + rows[0] + ",7\n")
+    with pytest.raises(DataFileError, match=r"line 2: 10 fields, but the header \(line 1\) has 9 columns"):
+        load_measurements(path)
+
+
+def test_unknown_and_repeated_columns_are_errors(tmp_path, good_rows):
+    rows, _ = good_rows
+    path = _write(tmp_path / "u.csv", [r + ",2" for r in rows], HEADER + ",standof_mm")
+    with pytest.raises(DataFileError, match="unknown column.*standof_mm"):
+        load_measurements(path)
+    m = load_measurements(_write(tmp_path / "e.csv", [r + ",A. Smith" for r in rows], HEADER + ",extra_operator"))
+    assert list(m.dockings["extra_operator"]) == ["A. Smith"] * 3
+    path = _write(tmp_path / "d.csv", [r + ",1.0" for r in rows], HEADER + ",fixed_x_mm")
+    with pytest.raises(DataFileError, match="line 1: column.*fixed_x_mm given twice"):
+        load_measurements(path)
+
+
+def test_simulation_of_another_model_is_refused(tmp_path, capsys):
+    sim = tmp_path / "sim"
+    other = tmp_path / "other.toml"
+    other.write_text(STUDY_FILE.read_text().replace('rig = "../data/rigs/zhou2022.toml"',
+                                                    f'rig = "{ROOT / "data" / "rigs" / "zhou2022.toml"}"')
+                     .replace("kappa = 0.73", "kappa = 1.0"))
+    assert main(["run", str(other), "-o", str(sim), "--samples", "300", "--no-report", "-q"]) == 0
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--simulation", str(sim),
+                 "-o", str(tmp_path / "v"), "--no-report"]) == 1
+    err = capsys.readouterr().err
+    assert "model.kappa = 1.0" in err and "0.73" in err
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--simulation", str(sim),
+                 "--samples", "500", "-o", str(tmp_path / "v")]) == 1
+    assert "cannot be combined" in capsys.readouterr().err
+
+
+def test_validation_folder_records_the_simulation_it_used(tmp_path):
+    out = tmp_path / "v"
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--samples", "3000", "--seed", "5",
+                 "-o", str(out), "--no-report", "-q"]) == 0
+    import tomllib
+
+    resolved = tomllib.loads((out / "study.toml").read_text())
+    assert resolved["study"]["samples"] == 3000 and resolved["study"]["seed"] == 5
+    assert (out / "simulation" / "results.json").is_file()
+    assert "tolerance validate" in (out / "study.toml").read_text().splitlines()[1]

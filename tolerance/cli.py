@@ -117,7 +117,7 @@ def _parser() -> argparse.ArgumentParser:
         "report", help="render the PDF report of a results folder",
         description="Re-render the accuracy report of a results folder from its saved results (nothing is recomputed).",
     )
-    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run' or 'tolerance sensitivity'")
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run', 'tolerance sensitivity' or 'tolerance validate'")
     rp.add_argument("--html", action="store_true", help="also write report.html (figures in figures/)")
     rp.add_argument("--no-pdf", dest="pdf", action="store_false", help="skip the PDF (with --html: HTML only)")
     rp.add_argument("--sensitivity", type=Path, metavar="SENS_DIR",

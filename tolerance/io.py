@@ -129,7 +129,7 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path
         study = result.study
         _write_json(tmp / RESULTS, result.to_dict())
         _write_json(tmp / PROVENANCE, result.provenance)
-        write_inputs(tmp, study, out.name, out)
+        write_inputs(tmp, study, f"run {out.name}", out)
         fmt = study.samples_format
         if fmt != "none":
             frame = result.samples_frame()
@@ -143,15 +143,26 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path
     return write_folder(out, fill, force=force)
 
 
-def write_inputs(tmp: Path, study, name: str, out: Path) -> None:
-    """The rig file copy and the resolved study (rig = "rig.toml") of a run folder."""
+def write_inputs(tmp: Path, study, name: str, out: Path, *, command: str = "tolerance run {study}",
+                 what: str = "the seed and number of rotors this run used", updates: dict | None = None) -> None:
+    """The rig file copy and the resolved study (rig = "rig.toml") of a results folder.
+
+    ``updates`` maps ``"table.key"`` to a value this run used (an override), written
+    into the resolved study; ``command`` is how to re-run it (``{study}`` is replaced).
+    """
     rig_src = Path(study.rig.source)
     if rig_src.is_file():
         atomic_write_bytes(tmp / RIG, rig_src.read_bytes())
     resolved = study.resolved_dict(rig_path=RIG)
+    for dotted, value in (updates or {}).items():
+        table, key = dotted.rsplit(".", 1)
+        node = resolved
+        for part in table.split("."):
+            node = node.setdefault(part, {})
+        node[key] = value
     header = (
-        f"# Resolved study of run {name}: the file as given, with the seed and number of\n"
-        f"# rotors this run used. Re-run with: tolerance run {out / STUDY}\n"
+        f"# Resolved study of {name}: the file as given, with {what}.\n"
+        f"# Re-run with: {command.format(study=out / STUDY)}\n"
     )
     atomic_write_text(tmp / STUDY, header + tomli_w.dumps(resolved))
 

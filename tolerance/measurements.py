@@ -13,7 +13,8 @@ column                        meaning
 ``work_x_mm`` … ``_z_mm``     the same point on the workpiece's end face
 ``standoff_mm`` (optional)    commanded stand-off s of the measured step (default 0)
 ``fixed_axis_x/_y/_z`` (opt.) fixed part's axis direction n_F in CMM axes (default +z)
-``timestamp``, ``notes``      optional, carried through
+``timestamp``, ``notes``,     optional, carried through (any other column is an error,
+``operator``, ``extra_*``     so that a misspelt ``standof_mm`` cannot pass unnoticed)
 ============================  ==========================================================
 
 Per-docking columns must be constant within a docking. Every problem is an error
@@ -67,8 +68,14 @@ def _rows(where, idx) -> str:
     return text + (f" and {len(idx) - _MAX_LISTED} more" if len(idx) > _MAX_LISTED else "")
 
 
+_KNOWN = {"group", "docking", "point", "standoff_mm", "standoff_um", *_AXIS, *_TEXT_OPTIONAL, "operator"}
+
+
 def _read(path: Path):
-    """The raw table as strings, the leading comment lines, and a row → position map."""
+    """The raw table (strings for CSV), the leading comment lines, the row label
+    ("line" or "row") and each data row's number (file line for CSV)."""
+    import csv
+
     import pandas as pd
 
     if not path.is_file():
@@ -79,7 +86,7 @@ def _read(path: Path):
             frame = pd.read_parquet(path)
         except Exception as exc:
             raise DataFileError(f"{path}: cannot be read as Parquet ({exc})") from None
-        return frame, [], "row", 1
+        return frame, [], "row", np.arange(1, len(frame) + 1)
     if suffix not in (".csv", ".txt"):
         raise DataFileError(f"{path}: unknown measurement format {suffix!r} (use .csv or .parquet)")
     try:
@@ -89,22 +96,37 @@ def _read(path: Path):
     lines = text.splitlines()
     comments = []
     for line in lines:
-        if line.startswith("#"):
-            comments.append(line[1:].strip())
-        else:
+        if not line.startswith("#"):
             break
-    import io
-
+        comments.append(line[1:].strip())
+    header, rows, numbers = None, [], []
+    reader = csv.reader(lines[len(comments):], skipinitialspace=True)
     try:
-        frame = pd.read_csv(io.StringIO("\n".join(lines[len(comments):])), dtype=str, keep_default_na=False,
-                            skipinitialspace=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise DataFileError(f"{path}: not a readable CSV table ({exc})") from None
-    # first data row is on file line len(comments) + 2 (after the header line)
-    return frame, comments, "line", len(comments) + 2
+        for fields in reader:
+            lineno = len(comments) + reader.line_num
+            if not fields or all(not f.strip() for f in fields):
+                continue  # blank line
+            if header is None:
+                header = [f.strip() for f in fields]
+                dup = sorted({h for h in header if header.count(h) > 1})
+                if dup:
+                    raise DataFileError(f"{path}: line {lineno}: column(s) {', '.join(dup)} given twice in the header")
+                continue
+            if len(fields) != len(header):
+                raise DataFileError(
+                    f"{path}: line {lineno}: {len(fields)} fields, but the header (line "
+                    f"{len(comments) + 1}) has {len(header)} columns"
+                )
+            rows.append(fields)
+            numbers.append(lineno)
+    except csv.Error as exc:
+        raise DataFileError(f"{path}: line {len(comments) + reader.line_num}: not readable as CSV ({exc})") from None
+    if header is None:
+        raise DataFileError(f"{path}: no header line")
+    return pd.DataFrame(rows, columns=header, dtype=str), comments, "line", np.array(numbers, dtype=int)
 
 
-def _numeric(frame, col: str, path: Path, label: str, first: int):
+def _numeric(frame, col: str, path: Path, label: str, lineno):
     """Column as float; non-numeric values and NaNs are errors naming rows."""
     import pandas as pd
 
@@ -115,7 +137,7 @@ def _numeric(frame, col: str, path: Path, label: str, first: int):
         empty = text.isin(["", "nan", "NaN", "NA", "null"])
         bad = values.isna() & ~empty
         if bad.any():
-            rows = [first + i for i in np.flatnonzero(bad.to_numpy())]
+            rows = [lineno[i] for i in np.flatnonzero(bad.to_numpy())]
             example = text[bad].iloc[0]
             raise DataFileError(
                 f"{path}: {label} {_rows(path, rows)}: column {col}: non-numeric value \"{example}\""
@@ -125,7 +147,7 @@ def _numeric(frame, col: str, path: Path, label: str, first: int):
     values = values.to_numpy(dtype=float)
     nan = ~np.isfinite(values)
     if nan.any():
-        rows = [first + i for i in np.flatnonzero(nan)]
+        rows = [lineno[i] for i in np.flatnonzero(nan)]
         raise DataFileError(
             f"{path}: {label} {_rows(path, rows)}: column {col}: missing or non-finite value (NaN); "
             f"{int(nan.sum())} such row(s); fix or remove the docking explicitly"
@@ -156,7 +178,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
     import pandas as pd
 
     path = Path(path)
-    frame, comments, label, first = _read(path)
+    frame, comments, label, lineno = _read(path)
     if frame.empty:
         raise DataFileError(f"{path}: no data rows")
     frame.columns = [str(c).strip() for c in frame.columns]
@@ -166,32 +188,39 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
     dup_cols = frame.columns[frame.columns.duplicated()].tolist()
     if dup_cols:
         raise DataFileError(f"{path}: duplicate column(s) {', '.join(dup_cols)}")
+    known = _KNOWN | {f"{b}_{u}" for b in POINT_COLUMNS for u in _LENGTH_UNITS}
+    unknown = [c for c in frame.columns if c not in known and not c.startswith("extra_")]
+    if unknown:
+        raise DataFileError(
+            f"{path}: unknown column(s) {', '.join(unknown)} (check the spelling; extra information goes in "
+            "columns named extra_<name>, which are carried through unread)"
+        )
     coords = {}
     for base in POINT_COLUMNS:
         col, factor = _unit_column(frame, base, path)
-        coords[base] = _numeric(frame, col, path, label, first) * factor
+        coords[base] = _numeric(frame, col, path, label, lineno) * factor
 
     group = frame["group"].astype(str).str.strip()
     if (group == "").any():
-        rows = [first + i for i in np.flatnonzero((group == "").to_numpy())]
+        rows = [lineno[i] for i in np.flatnonzero((group == "").to_numpy())]
         raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column group: empty value")
     if groups is not None:
         allowed = list(groups)
         bad = ~group.isin(allowed)
         if bad.any():
-            rows = [first + i for i in np.flatnonzero(bad.to_numpy())]
+            rows = [lineno[i] for i in np.flatnonzero(bad.to_numpy())]
             raise DataFileError(
                 f"{path}: {label} {_rows(path, rows)}: column group: \"{group[bad].iloc[0]}\" is not a mode of the "
                 f"simulation ({', '.join(allowed)})"
             )
     docking = frame["docking"].astype(str).str.strip()
     if (docking == "").any():
-        rows = [first + i for i in np.flatnonzero((docking == "").to_numpy())]
+        rows = [lineno[i] for i in np.flatnonzero((docking == "").to_numpy())]
         raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column docking: empty value")
-    point = _numeric(frame, "point", path, label, first)
+    point = _numeric(frame, "point", path, label, lineno)
     if np.any(point != np.round(point)) or np.any(point < 1):
         i = int(np.flatnonzero((point != np.round(point)) | (point < 1))[0])
-        raise DataFileError(f"{path}: {label} {first + i}: column point: must be a whole number ≥ 1; got {frame['point'].iloc[i]}")
+        raise DataFileError(f"{path}: {label} {lineno[i]}: column point: must be a whole number ≥ 1; got {frame['point'].iloc[i]}")
     point = point.astype(int)
 
     key = pd.DataFrame({"group": group, "docking": docking, "point": point})
@@ -202,7 +231,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
                               & (key["docking"] == key["docking"].iloc[i]).to_numpy()
                               & (key["point"] == key["point"].iloc[i]).to_numpy())
         raise DataFileError(
-            f"{path}: {label}s {_rows(path, [first + j for j in same])}: duplicate point {point[i]} of docking "
+            f"{path}: {label}s {_rows(path, [lineno[j] for j in same])}: duplicate point {point[i]} of docking "
             f"{docking.iloc[i]!r} in group {group.iloc[i]!r}"
         )
 
@@ -223,7 +252,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
             if extra:
                 detail += f"; point(s) out of range 1..{n}: {', '.join(map(str, extra[:_MAX_LISTED]))}"
             raise DataFileError(
-                f"{path}: {label}s {first + r[0]}–{first + r[-1]}: docking {k[1]!r} of group {k[0]!r} {detail}"
+                f"{path}: {label}s {lineno[r[0]]}–{lineno[r[-1]]}: docking {k[1]!r} of group {k[0]!r} {detail}"
             )
 
     standoff = np.zeros(len(frame))
@@ -231,17 +260,17 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
     if len(scol) > 1:
         raise DataFileError(f"{path}: column standoff given twice ({', '.join(scol)})")
     if scol:
-        standoff = _numeric(frame, scol[0], path, label, first) * _LENGTH_UNITS[scol[0].rsplit("_", 1)[1]]
+        standoff = _numeric(frame, scol[0], path, label, lineno) * _LENGTH_UNITS[scol[0].rsplit("_", 1)[1]]
     axis = np.tile([0.0, 0.0, 1.0], (len(frame), 1))
     present = [c for c in _AXIS if c in frame.columns]
     if present and len(present) != 3:
         raise DataFileError(f"{path}: give all of {', '.join(_AXIS)} or none; got {', '.join(present)}")
     if present:
-        axis = np.column_stack([_numeric(frame, c, path, label, first) for c in _AXIS])
+        axis = np.column_stack([_numeric(frame, c, path, label, lineno) for c in _AXIS])
         norm = np.linalg.norm(axis, axis=1)
         if np.any(norm == 0):
             i = int(np.flatnonzero(norm == 0)[0])
-            raise DataFileError(f"{path}: {label} {first + i}: columns fixed_axis_x/_y/_z: zero vector")
+            raise DataFileError(f"{path}: {label} {lineno[i]}: columns fixed_axis_x/_y/_z: zero vector")
 
     per_docking = {"standoff": standoff, "axis": axis}
     for name, values in per_docking.items():
@@ -253,7 +282,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
                 j = r[int(np.argmax(diff))]
                 col = scol[0] if name == "standoff" else "fixed_axis_x/_y/_z"
                 raise DataFileError(
-                    f"{path}: {label} {first + j}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
+                    f"{path}: {label} {lineno[j]}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
                     "(a per-docking value must be the same on all its points)"
                 )
 
@@ -270,9 +299,9 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
         "standoff_mm": standoff[first_row],
         "max_gap_mm": mx,
         "std_gap_mm": sd,
-        "first_" + label: first + order.min(axis=1),
+        "first_" + label: lineno[order.min(axis=1)],
     })
-    for col in _TEXT_OPTIONAL:
+    for col in [*_TEXT_OPTIONAL, "operator", *(c for c in frame.columns if c.startswith("extra_"))]:
         if col in frame.columns:
             out[col] = frame[col].astype(str).to_numpy()[first_row]
     return Measurements(

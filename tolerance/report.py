@@ -61,8 +61,11 @@ def template_dir() -> Path:
     (editable installs, a checkout) or of ``<prefix>/share/tolerance`` (wheels).
     """
     env = os.environ.get("TOLERANCE_TEMPLATES")
-    candidates = [Path(env)] if env else []
-    candidates += [
+    if env:
+        if not (Path(env) / TEMPLATE).is_file():
+            raise ReportError(f"$TOLERANCE_TEMPLATES = {env}: no {TEMPLATE} there")
+        return Path(env)
+    candidates = [
         Path(__file__).resolve().parents[1] / "report_templates",
         Path(sys.prefix) / "share" / "tolerance" / "report_templates",
     ]
@@ -536,9 +539,9 @@ def build_context(
             "Skewness and excess kurtosis are the sample (biased) moments, 0 for a normal distribution."
         ),
         "figures": figures or [],
-        "no_figures_reason": (
-            "This run saved no per-rotor samples (output.samples_format = \"none\"), so the distribution "
-            "figures cannot be drawn without recomputing; re-run with samples_format = \"parquet\"."
+        "no_figures_reason": "" if run.samples is not None else (
+            "This run saved no per-rotor samples (output.samples_format = \"none\"), so the histograms and "
+            "distribution functions cannot be drawn without recomputing; re-run with samples_format = \"parquet\"."
         ),
         "input_tables": _rig_tables(study, run.rig_raw) + _scenario_tables(study, res),
         "provenance": _provenance(run),

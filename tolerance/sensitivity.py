@@ -275,7 +275,7 @@ def setup(study, *, method: str | None = None, samples: int | None = None, seed:
         raise StudyFileError(where, src, f"must be at least 16 base samples for Sobol indices; got {n}")
     if method == "morris" and n < 2:
         raise StudyFileError(where, src, f"Morris needs at least 2 trajectories; got {n}")
-    if spec.morris_levels % 2:
+    if method == "morris" and spec.morris_levels % 2:
         raise StudyFileError(where, "sensitivity.morris_levels", f"must be even (Morris grid); got {spec.morris_levels}")
     inputs = resolve_inputs(study, spec)
     if len(inputs) < 2:
@@ -391,6 +391,8 @@ def _first_order_rows(n_base: int, d: int) -> np.ndarray:
 def _index_note(value: float, conf: float) -> str:
     if not np.isfinite(value):
         return "undefined"
+    if abs(value) < 1e-9 and abs(conf) < 1e-9:  # an input without effect: rounding noise around 0
+        return ""
     if value < 0:
         return "negative, interval covers 0 (≈ 0)" if value + conf >= 0 else "negative, interval excludes 0 (N too small?)"
     return ""
@@ -481,6 +483,7 @@ class SensitivityResult:
             "rows": su.rows,
             "seed": su.seed,
             "second_order": su.second_order if su.method == "sobol" else None,
+            "levels": su.levels if su.method == "morris" else None,
             "bootstrap": su.bootstrap,
             "confidence": su.confidence,
             "fixed_part": su.fixed_part,
@@ -610,7 +613,8 @@ def _morris_entry(su, y, si) -> dict:
         })
     ranking.sort(key=lambda e: -(e["mu_star"] if e["mu_star"] is not None else -np.inf))
     return {"constant": False, "mean": float(np.mean(y)), "variance": float(np.var(y, ddof=1)), "ranking": ranking,
-            "effects_per": "change of the output over the input's whole tolerance band (unit-scaled levels)"}
+            "effects_per": ("output change per unit of the input's unit-scaled level u ∈ [0, 1], which spans its "
+                            "tolerance band ±t (through the quantile function for non-uniform inputs)")}
 
 
 def run_sensitivity(
@@ -662,7 +666,7 @@ def run_sensitivity(
 
     t2 = time.perf_counter()
     jobs, keys = [], []
-    indices: dict = {m.name: {} for m in su.modes}
+    indices: dict = {m.name: dict.fromkeys(su.outputs) for m in su.modes}  # keeps the study's order
     for m in su.modes:
         for o in su.outputs:
             y = Y[m.name][o]
@@ -754,8 +758,11 @@ def write_sensitivity(result: SensitivityResult, out_dir, *, force: bool = False
     def fill(tmp: Path) -> None:
         write_json(tmp / SENSITIVITY_JSON, result.to_dict())
         write_json(tmp / PROVENANCE, result.provenance)
-        study = replace(su.study, seed=su.seed)
-        write_inputs(tmp, study, out.name, out)
+        key = "samples" if su.method == "sobol" else "morris_trajectories"
+        write_inputs(tmp, su.study, f"sensitivity run {out.name}", out, command="tolerance sensitivity {study}",
+                     what="the method, design size and seed this run used",
+                     updates={"sensitivity.method": su.method, f"sensitivity.{key}": su.samples,
+                              "sensitivity.seed": su.seed})
         atomic_write_text(tmp / f"sensitivity_{su.method}.csv", result.table().to_csv(index=False, float_format="%.6g"))
         if extra_files is not None:
             extra_files(tmp)

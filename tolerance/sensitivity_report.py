@@ -200,7 +200,7 @@ def sensitivity_context(sens: dict, figures: list[dict], top: int = 10) -> dict:
     method = sens["method"]
     glance = _kv("Sensitivity run at a glance", [
         ("Method", "Sobol (Saltelli design, Jansen/Saltelli estimators, SALib)" if method == "sobol"
-         else f"Morris elementary effects (SALib, {sens.get('levels', '')} levels)".replace(" , ", ", ").replace(",  levels", "")),
+         else f"Morris elementary effects (SALib, {sens.get('levels') or '?'}-level grid)"),
         ("Inputs", f"{len(sens['inputs'])} ({', '.join(sorted({i['kind'] for i in sens['inputs']}))})"),
         ("Design", f"{sens['samples']} {'base samples' if method == 'sobol' else 'trajectories'}, "
                    f"{sens['rows']:,} model evaluations"

@@ -166,6 +166,13 @@ class _Validation(Strict):
     alpha: float = Field(default=0.05, gt=0, lt=0.5)
     confidence: float = Field(default=0.95, gt=0, lt=1)
 
+    @field_validator("criteria", "indexes")
+    @classmethod
+    def _unique(cls, v):
+        if len(set(v)) != len(v):
+            raise ValueError("must not repeat an entry")
+        return v
+
 
 class _StudyFile(Strict):
     study: _StudyMeta

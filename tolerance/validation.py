@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DataFileError, StudyFileError
+from .errors import DataFileError, StudyFileError, ToleranceError
 from .measurements import Measurements, load_measurements
 from .statistics import decline_pct, describe
 from .study import Study, load_study
@@ -107,7 +107,7 @@ def _qualified(x: np.ndarray, threshold: float, confidence: float) -> dict:
     return {"count": k, "n": n, "rate": k / n, "ci": [float(lo), float(hi)], "method": "Clopper-Pearson"}
 
 
-def compare(measured: dict, sim: Simulation, spec, *, threshold: float) -> dict:
+def compare(measured: dict, sim: Simulation, spec, *, threshold: float, where: str = "measurements") -> dict:
     """Per-group comparison and verdicts.
 
     Parameters
@@ -116,12 +116,14 @@ def compare(measured: dict, sim: Simulation, spec, *, threshold: float) -> dict:
         ``{group: (max(Δ) per docking, σ(Δ) per docking)}`` (mm).
     sim : Simulation
     spec : the study's validation settings (``Study.validation``)
+    where : str
+        The measurement file, named in error messages.
     """
     ref = spec.reference_group
     res_modes = sim.results["modes"]
     need_ref = "decline" in spec.criteria
     if need_ref and ref not in measured:
-        raise DataFileError(f"the decline criterion needs measurements of the reference group {ref!r}; "
+        raise DataFileError(f"{where}: the decline criterion needs measurements of the reference group {ref!r}; "
                             f"the file has groups {', '.join(measured)}")
     if ref not in res_modes and need_ref:
         raise DataFileError(f"the simulation has no mode {ref!r} (the reference group of the decline criterion)")
@@ -132,9 +134,9 @@ def compare(measured: dict, sim: Simulation, spec, *, threshold: float) -> dict:
     groups = {}
     for g, (xmax, xstd) in measured.items():
         if g not in res_modes:
-            raise DataFileError(f"group {g!r} is not a mode of the simulation ({', '.join(res_modes)})")
+            raise DataFileError(f"{where}: group {g!r} is not a mode of the simulation ({', '.join(res_modes)})")
         if len(xmax) < 2:
-            raise DataFileError(f"group {g!r} has {len(xmax)} docking; the statistics need at least 2")
+            raise DataFileError(f"{where}: group {g!r} has {len(xmax)} docking; the statistics need at least 2")
         entry = {"n": int(len(xmax)), "label": res_modes[g].get("label", g),
                  "qualified": _qualified(np.asarray(xmax), threshold, spec.confidence),
                  "simulated_qualified_rate": res_modes[g]["qualified_rate"]}
@@ -232,6 +234,7 @@ class ValidationResult:
                 "dockings": int(len(m.dockings)), "groups": {g: int((m.dockings["group"] == g).sum()) for g in m.groups},
             },
             "simulation": {"source": sim.source, "samples": sim.results["samples"], "seed": sim.results["seed"],
+                           "source_resolved": None if sim.source == "run" else str(Path(sim.source).resolve()),
                            "has_samples": sim.samples is not None,
                            "study_sha256": sim.results.get("provenance", {}).get("study_sha256")},
             "groups": self.comparison["groups"],
@@ -312,9 +315,10 @@ def run_validation(study, measurements, *, simulation=None, samples: int | None 
         name = sim.results["study"]["name"]
         if name != study.name:
             raise DataFileError(f"{simulation}: the simulation is of study {name!r}, not {study.name!r}")
-        if sim.results["threshold_mm"] != study.threshold:
-            raise DataFileError(f"{simulation}: the simulation's threshold {sim.results['threshold_mm']} mm differs from "
-                                f"the study's {study.threshold} mm")
+        if samples is not None or seed is not None:
+            raise ToleranceError("--samples and --seed set up a simulation run now; they cannot be combined with "
+                                 "--simulation (whose rotors and seed are fixed)")
+        _check_same_model(simulation, sim.results, study)
     else:
         sim = simulate(study, samples=samples, seed=seed, progress=progress)
     ref = study.validation.reference_group
@@ -323,7 +327,7 @@ def run_validation(study, measurements, *, simulation=None, samples: int | None 
                              f"not a mode of the simulation ({', '.join(sim.results['modes'])}); got \"{ref}\"")
     meas = load_measurements(measurements, n_points=study.scenario.circle.n_points, groups=list(sim.results["modes"]))
     measured = {g: meas.group(g) for g in meas.groups}
-    comparison = compare(measured, sim, study.validation, threshold=study.threshold)
+    comparison = compare(measured, sim, study.validation, threshold=study.threshold, where=meas.path)
     provenance = {
         "versions": package_versions(),
         "study_file": study.path, "study_sha256": study.sha256,
@@ -333,6 +337,30 @@ def run_validation(study, measurements, *, simulation=None, samples: int | None 
         "wall_time_s": round(time.perf_counter() - t0, 4),
     }
     return ValidationResult(study, meas, sim, comparison, provenance)
+
+
+def _check_same_model(run_dir, results: dict, study: Study) -> None:
+    """The simulation folder must be of this study's model: same threshold, gap model,
+    gains, static-error scale, measuring circle and rig file."""
+    m = results.get("model", {})
+    want = {
+        "threshold_mm": (results.get("threshold_mm"), study.threshold),
+        "model.gap": (m.get("gap"), study.options.gap),
+        "model.pose_error": (m.get("pose_error"), study.options.pose_error),
+        "model.kappa": (m.get("kappa"), study.compensation.kappa),
+        "model.lambda": (m.get("lambda"), study.compensation.lam),
+        "model.exclude_beta": (m.get("exclude_beta"), study.compensation.exclude_beta),
+        "model.static_scale": (m.get("static_scale"), study.static_scale),
+        "model.measuring_points": (m.get("measuring_points"), study.scenario.circle.n_points),
+        "model.radius_mm": (m.get("radius_mm"), study.scenario.circle.radius),
+        "provenance.rig_sha256": (results.get("provenance", {}).get("rig_sha256"), study.rig.sha256),
+    }
+    for key, (got, expect) in want.items():
+        if got != expect:
+            raise DataFileError(
+                f"{run_dir}: the simulation was run with {key} = {got!r}, the study {study.path} has {expect!r}; "
+                "run the study again or validate without --simulation"
+            )
 
 
 def write_validation(result: ValidationResult, out_dir, *, force: bool = False, extra_files=None) -> Path:
@@ -346,7 +374,13 @@ def write_validation(result: ValidationResult, out_dir, *, force: bool = False, 
     def fill(tmp: Path) -> None:
         write_json(tmp / VALIDATION_JSON, result.to_dict())
         write_json(tmp / PROVENANCE, result.provenance)
-        write_inputs(tmp, result.study, out.name, out)
+        sim = result.simulation
+        cmd = "tolerance validate {study} --measurements " + str(result.measurements.path)
+        if sim.source != "run":
+            cmd += f" --simulation {sim.source}"
+        write_inputs(tmp, result.study, f"validation {out.name}", out, command=cmd,
+                     what="the number of rotors and the seed of the simulation it compared with",
+                     updates={"study.samples": sim.results["samples"], "study.seed": sim.results["seed"]})
         atomic_write_text(tmp / "validation_table.csv", result.table().to_csv(index=False, float_format="%.6g"))
         atomic_write_text(tmp / "dockings.csv", result.measurements.dockings.to_csv(index=False, float_format="%.6g"))
         if result.simulation.run is not None:

@@ -38,7 +38,7 @@ def load_validation(path) -> dict:
         data["_measured_max"] = {g: d.loc[d["group"] == g, "max_gap_mm"].to_numpy() for g in data["groups"]}
     sim_dir = folder / "simulation"
     src = data["simulation"]["source"]
-    cand = [sim_dir] + ([Path(src)] if src != "run" else [])
+    cand = [sim_dir] + ([Path(p) for p in (data["simulation"].get("source_resolved"), src) if p] if src != "run" else [])
     for c in cand:
         f = c / "samples.parquet"
         if f.is_file():
