@@ -290,6 +290,12 @@ def test_simulation_of_another_model_is_refused(tmp_path, capsys):
     assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--simulation", str(sim),
                  "--samples", "500", "-o", str(tmp_path / "v")]) == 1
     assert "cannot be combined" in capsys.readouterr().err
+    other.write_text(other.read_text().replace("kappa = 1.0", "kappa = 0.73").replace("sigma_tilt_deg = 0.1",
+                                                                                      "sigma_tilt_deg = 0.2"))
+    assert main(["run", str(other), "-o", str(sim), "--samples", "300", "--no-report", "-q", "--force"]) == 0
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(BENCH), "--simulation", str(sim),
+                 "-o", str(tmp_path / "v"), "--no-report"]) == 1
+    assert "scenario.fixed_part_scatter" in capsys.readouterr().err
 
 
 def test_validation_folder_records_the_simulation_it_used(tmp_path):

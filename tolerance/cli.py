@@ -115,7 +115,8 @@ def _parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser(
         "report", help="render the PDF report of a results folder",
-        description="Re-render the accuracy report of a results folder from its saved results (nothing is recomputed).",
+        description="Re-render the report of a results folder of 'tolerance run', 'tolerance sensitivity' or "
+                    "'tolerance validate' from its saved results (nothing is recomputed).",
     )
     rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run', 'tolerance sensitivity' or 'tolerance validate'")
     rp.add_argument("--html", action="store_true", help="also write report.html (figures in figures/)")

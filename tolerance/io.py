@@ -110,7 +110,7 @@ def write_folder(out_dir, fill, *, force: bool = False) -> Path:
     return out
 
 
-def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path:
+def write_run(result, out_dir, *, force: bool = False, extra_files=None, shown_as=None) -> Path:
     """Write a run folder: results, per-rotor samples, resolved study, rig, provenance.
 
     Parameters
@@ -122,14 +122,18 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None) -> Path
     extra_files : callable, optional
         ``extra_files(tmp_dir)`` writes more files (e.g. the report) into the
         folder before it is moved into place.
+    shown_as : path, optional
+        The folder's final path, if ``out_dir`` is inside a folder still being
+        assembled (named in the resolved study's re-run line).
     """
     out = Path(out_dir)
+    final = Path(shown_as) if shown_as is not None else out
 
     def fill(tmp: Path) -> None:
         study = result.study
         _write_json(tmp / RESULTS, result.to_dict())
         _write_json(tmp / PROVENANCE, result.provenance)
-        write_inputs(tmp, study, f"run {out.name}", out)
+        write_inputs(tmp, study, f"run {final.name}", final)
         fmt = study.samples_format
         if fmt != "none":
             frame = result.samples_frame()

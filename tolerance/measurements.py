@@ -108,6 +108,7 @@ def _read(path: Path):
                 continue  # blank line
             if header is None:
                 header = [f.strip() for f in fields]
+                header_line = lineno
                 dup = sorted({h for h in header if header.count(h) > 1})
                 if dup:
                     raise DataFileError(f"{path}: line {lineno}: column(s) {', '.join(dup)} given twice in the header")
@@ -115,7 +116,7 @@ def _read(path: Path):
             if len(fields) != len(header):
                 raise DataFileError(
                     f"{path}: line {lineno}: {len(fields)} fields, but the header (line "
-                    f"{len(comments) + 1}) has {len(header)} columns"
+                    f"{header_line}) has {len(header)} columns"
                 )
             rows.append(fields)
             numbers.append(lineno)

@@ -546,7 +546,7 @@ class SensitivityResult:
                 else:
                     unit = OUTPUTS[out][2]
                     f = OUTPUTS[out][3]
-                    lines.append(f"  {'input':<16} {'alias':<14} {'mu*':>9} {'± ci':>8} {'sigma':>9}   ({unit or 'output units'} per tolerance band)")
+                    lines.append(f"  {'input':<16} {'alias':<14} {'mu*':>9} {'± ci':>8} {'sigma':>9}   ({unit or 'output units'} per unit of the unit-scaled level)")
                     for e in r["ranking"][:top]:
                         lines.append(f"  {e['input']:<16} {e['alias']:<14} {f * e['mu_star']:9.4g} "
                                      f"{f * e['mu_star_conf']:8.3g} {f * e['sigma']:9.4g}")

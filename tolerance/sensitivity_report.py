@@ -237,7 +237,8 @@ def sensitivity_context(sens: dict, figures: list[dict], top: int = 10) -> dict:
             "(g_i·σ_i)²/Σ(g_j·σ_j)² from the derivative g_i at nominal, shown for the smooth outputs only; for a "
             "linear output it equals S1. Negative estimates are sampling noise and are kept, with a note."
             if method == "sobol" else
-            "μ*: mean absolute elementary effect, the change of the output over an input's whole tolerance band "
+            "μ*: mean absolute elementary effect, the output change per unit of the input's unit-scaled level "
+            "u ∈ [0, 1], which spans its tolerance band ±t (through the quantile function for non-uniform inputs) "
             "(screening measure of importance); μ: its signed mean; σ: spread of the effects (non-linearity or "
             "interactions). Points near the dotted line σ = μ* act mainly through interactions or non-linearly."
         ),

@@ -355,6 +355,18 @@ def _check_same_model(run_dir, results: dict, study: Study) -> None:
         "model.radius_mm": (m.get("radius_mm"), study.scenario.circle.radius),
         "provenance.rig_sha256": (results.get("provenance", {}).get("rig_sha256"), study.rig.sha256),
     }
+    resolved = Path(run_dir) / "study.toml"
+    if not resolved.is_file():
+        raise DataFileError(f"{resolved}: not found; the simulation folder must hold the resolved study it ran")
+    ran = load_study(resolved)
+    a, b = ran.scenario, study.scenario
+    want.update({
+        "scenario.nominal_joints": (tuple(np.round(a.nominal_q, 12)), tuple(np.round(b.nominal_q, 12))),
+        "scenario.standoff_mm": (a.standoff, b.standoff),
+        "scenario.fixed_part_scatter": ((a.sigma_position, a.sigma_tilt, a.sigma_roll),
+                                        (b.sigma_position, b.sigma_tilt, b.sigma_roll)),
+        "scenario.measuring_circle.phase": (a.circle.phase, b.circle.phase),
+    })
     for key, (got, expect) in want.items():
         if got != expect:
             raise DataFileError(
@@ -375,16 +387,16 @@ def write_validation(result: ValidationResult, out_dir, *, force: bool = False, 
         write_json(tmp / VALIDATION_JSON, result.to_dict())
         write_json(tmp / PROVENANCE, result.provenance)
         sim = result.simulation
-        cmd = "tolerance validate {study} --measurements " + str(result.measurements.path)
+        cmd = "tolerance validate {study} --measurements " + str(Path(result.measurements.path).resolve())
         if sim.source != "run":
-            cmd += f" --simulation {sim.source}"
+            cmd += f" --simulation {Path(sim.source).resolve()}"
         write_inputs(tmp, result.study, f"validation {out.name}", out, command=cmd,
                      what="the number of rotors and the seed of the simulation it compared with",
                      updates={"study.samples": sim.results["samples"], "study.seed": sim.results["seed"]})
         atomic_write_text(tmp / "validation_table.csv", result.table().to_csv(index=False, float_format="%.6g"))
         atomic_write_text(tmp / "dockings.csv", result.measurements.dockings.to_csv(index=False, float_format="%.6g"))
         if result.simulation.run is not None:
-            write_run(result.simulation.run, tmp / "simulation")
+            write_run(result.simulation.run, tmp / "simulation", shown_as=out / "simulation")
         if extra_files is not None:
             extra_files(tmp)
 

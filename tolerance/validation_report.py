@@ -40,11 +40,11 @@ def load_validation(path) -> dict:
     src = data["simulation"]["source"]
     cand = [sim_dir] + ([Path(p) for p in (data["simulation"].get("source_resolved"), src) if p] if src != "run" else [])
     for c in cand:
-        f = c / "samples.parquet"
-        if f.is_file():
+        f = next((c / n for n in ("samples.parquet", "samples.csv") if (c / n).is_file()), None)
+        if f is not None:
             import pandas as pd
 
-            s = pd.read_parquet(f)
+            s = pd.read_parquet(f) if f.suffix == ".parquet" else pd.read_csv(f)
             data["_sim_max"] = {g: s[f"{g}.max_gap_mm"].to_numpy() for g in data["groups"] if f"{g}.max_gap_mm" in s}
             break
     return data
