@@ -5,7 +5,9 @@ Runs the paper study (``studies/zhou2022.toml``) in one process, side by side:
 (a) the per-rotor reference (``benchmarks/reference.py``), µs/rotor, mode II-1 alone
     and all five modes;
 (b) the vectorised NumPy engine and the numba engine, µs/rotor on the same modes at
-    ``--samples`` rotors (numba warmed up first; its compile time is reported apart);
+    ``--samples`` rotors (numba warmed up first; its compile time is reported apart):
+    the serial kernel, the ``parallel=True`` kernel on 1, 2, … numba threads, and
+    ``monte_carlo`` with its default (all threads) and with ``threads=1``;
 (c) the random-number floor (``block_normals`` + ``targets`` + ``motion_errors``);
 (d) engine / reference ratios (goal ≥ 300×) and the compute time of the five-mode
     paper study through ``run_study`` (goal < 1 s at 100,000 rotors);
@@ -39,6 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -119,9 +122,9 @@ def us(seconds, n):
 #: Phases of run_study for the profile breakdown: label -> (file suffix, function name).
 _PHASES = {
     "run_study (whole call, under the profiler)": ("tolerance/run.py", "run_study"),
-    "numba kernel (_run_serial)": ("tolerance/_numba_engine.py", "_run_serial"),
+    "numba kernel (_run_serial + _run_parallel)": ("tolerance/_numba_engine.py", ("_run_serial", "_run_parallel")),
     "numba wrapper setup (simulate_dockings_numba − kernel)": ("tolerance/_numba_engine.py", "simulate_dockings_numba"),
-    "random normals (block_normals)": ("tolerance/simulation.py", "block_normals"),
+    "random normals (block_normals)": ("tolerance/simulation.py", ("block_normals", "_fill_normals")),
     "target poses (targets)": ("tolerance/simulation.py", "targets"),
     "motion errors (motion_errors)": ("tolerance/simulation.py", "motion_errors"),
     "statistics (mode_statistics)": ("tolerance/statistics.py", "mode_statistics"),
@@ -134,9 +137,10 @@ def profile_breakdown(pr):
     stats = pstats.Stats(pr).stats
     out = {}
     for label, (suffix, func) in _PHASES.items():
-        out[label] = sum(v[3] for k, v in stats.items() if k[0].endswith(suffix) and k[2] == func)
+        funcs = (func,) if isinstance(func, str) else func
+        out[label] = sum(v[3] for k, v in stats.items() if k[0].endswith(suffix) and k[2] in funcs)
     wrapper = "numba wrapper setup (simulate_dockings_numba − kernel)"
-    out[wrapper] -= out["numba kernel (_run_serial)"]
+    out[wrapper] -= out["numba kernel (_run_serial + _run_parallel)"]
     total = out["run_study (whole call, under the profiler)"]
     out["everything else"] = total - sum(v for k, v in out.items() if k != "run_study (whole call, under the profiler)")
     return out
@@ -162,12 +166,17 @@ t_first = time.perf_counter() - t1
 t2 = time.perf_counter()
 simulate_dockings_numba(s.rig, s.scenario, s.modes, s.compensation, s.options, tT, dq)
 t_second = time.perf_counter() - t2
-print(json.dumps(dict(import_s=t_import, first_call_s=t_first, second_call_s=t_second)))
+t3 = time.perf_counter()
+simulate_dockings_numba(s.rig, s.scenario, s.modes, s.compensation, s.options, tT, dq, parallel=True)
+t_par = time.perf_counter() - t3
+print(json.dumps(dict(import_s=t_import, first_call_s=t_first, second_call_s=t_second,
+                      parallel_first_call_s=t_par)))
 """
 
 
 def compile_probe(study_path):
-    """Fresh process, empty numba cache: true JIT compile time of the serial kernel."""
+    """Fresh process, empty numba cache: true JIT compile time of the serial kernel, then
+    the extra compile of the ``parallel=True`` kernel (its callees already compiled)."""
     with tempfile.TemporaryDirectory(prefix="tolerance-numba-cache-") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         proc = subprocess.run(
@@ -263,7 +272,8 @@ def run(args):
     five_names = "+".join(m.name for m in study.modes)
     R = {
         "date": dt.datetime.now().isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpu_count": os.cpu_count()},
+        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpu_count": os.cpu_count(),
+                    "loadavg_start": os.getloadavg()},
         "versions": package_versions(),
         "study": str(args.study), "samples": N, "reference_rotors": M, "repeats": K,
         "chunk_size": chunk, "modes_five": five_names,
@@ -271,8 +281,11 @@ def run(args):
     print(f"tolerance speed benchmarks — {R['date']}")
     print(f"machine: {R['machine']['cpu']}, {R['machine']['cpu_count']} cores, {R['machine']['platform']}")
     v = R["versions"]
+    R["numba_threads"] = numba.get_num_threads()
+    R["numba_threading_layer"] = None
     print(f"python {v['python']}, numpy {v['numpy']}, numba {v['numba']}; study {study.name}, "
-          f"seed {study.seed}, chunk {chunk} rotors; timings: best of {K} (median in JSON)\n")
+          f"seed {study.seed}, chunk {chunk} rotors; timings: best of {K} (median in JSON)")
+    print(f"numba threads: {R['numba_threads']} (NUMBA_NUM_THREADS {numba.config.NUMBA_NUM_THREADS})\n")
 
     # -- numba warm-up (compile / cache load), excluded from timings -------------------
     from tolerance._numba_engine import simulate_dockings_numba
@@ -284,6 +297,7 @@ def run(args):
     t0 = time.perf_counter()
     simulate_dockings_numba(rig, sc, study.modes, comp, opt, tT_w, dq_w, parallel=True)
     R["numba_parallel_first_call_s"] = time.perf_counter() - t0
+    R["numba_threading_layer"] = numba.threading_layer()
     if args.compile_probe:
         R["numba_fresh_compile"] = compile_probe(args.study)
 
@@ -326,11 +340,28 @@ def run(args):
             R["monte_carlo_us"][name][key] = {"best": us(best, N), "median": us(med, N)}
             if key == "five":
                 mc_out[name] = res
+    # numba parallel=True kernel on 1, 2, … threads (numba.set_num_threads), and
+    # monte_carlo restricted to one thread
     R["kernel_us"]["numba_parallel"] = {}
+    R["kernel_us"]["numba_parallel_threads"] = {}
+    n_max = R["numba_threads"]
+    prev = numba.get_num_threads()
+    try:
+        for nt in range(1, n_max + 1):
+            numba.set_num_threads(nt)
+            R["kernel_us"]["numba_parallel_threads"][str(nt)] = row = {}
+            for key, modes in mode_sets.items():
+                best, med, _ = timed(lambda m=modes: [simulate_dockings_numba(
+                    rig, sc, m, comp, opt, a, b, parallel=True) for a, b in inputs], K)
+                row[key] = {"best": us(best, N), "median": us(med, N)}
+    finally:
+        numba.set_num_threads(prev)
+    R["kernel_us"]["numba_parallel"] = R["kernel_us"]["numba_parallel_threads"][str(n_max)]
+    R["monte_carlo_us"]["numba_threads1"] = {}
     for key, modes in mode_sets.items():
-        best, med, _ = timed(lambda m=modes: [simulate_dockings_numba(
-            rig, sc, m, comp, opt, a, b, parallel=True) for a, b in inputs], K)
-        R["kernel_us"]["numba_parallel"][key] = {"best": us(best, N), "median": us(med, N)}
+        best, med, _ = timed(lambda m=modes: monte_carlo(
+            rig, sc, m, comp, opt, samples=N, seed=study.seed, chunk_size=chunk, engine="numba", threads=1), K)
+        R["monte_carlo_us"]["numba_threads1"][key] = {"best": us(best, N), "median": us(med, N)}
     R["numpy_vs_numba_mm"] = max(
         float(np.max(np.abs(mc_out["numpy"][m][k] - mc_out["numba"][m][k])))
         for m in mc_out["numpy"] for k in ("max", "std"))
@@ -339,7 +370,9 @@ def run(args):
     # -- (d) the paper study through run_study ---------------------------------------
     run_study(study, samples=2 * RNG_BLOCK, engine="numba", progress=False)  # first-call imports (statsmodels)
     R["run_study_s"] = {}
-    for label, kw, reps in (("numba", dict(engine="numba"), K), ("numpy", dict(engine="numpy"), 1),
+    for label, kw, reps in (("numba", dict(engine="numba"), K),
+                            ("numba, threads=1", dict(engine="numba", threads=1), K),
+                            ("numpy", dict(engine="numpy"), 1),
                             ("numba, workers=2", dict(engine="numba", workers=2), 1)):
         walls, sims = [], []
         for _ in range(reps):
@@ -348,7 +381,8 @@ def run(args):
             walls.append(time.perf_counter() - t0)
             sims.append(res.provenance["simulation_time_s"])
         R["run_study_s"][label] = {"best": min(walls), "median": st.median(walls),
-                                   "simulation_time_s": min(sims)}
+                                   "simulation_time_s": min(sims),
+                                   "threads": res.provenance.get("threads")}
     if args.profile:
         pr = cProfile.Profile()
         pr.enable()
@@ -381,6 +415,7 @@ def run(args):
             print(f"  [memory] {n:,} rotors, chunk {c} ...", file=sys.stderr, flush=True)
             R["memory"].append(memory_run(args.study, n, c))
 
+    R["machine"]["loadavg_end"] = os.getloadavg()  # 1/5/15-min load: > 1 at the start hints at a busy machine
     report(R, study)
     if args.json:
         Path(args.json).write_text(json.dumps(R, indent=2) + "\n")
@@ -398,10 +433,13 @@ def report(R, study):
          ref["package"]["five"]["best"]),
         (f"numpy engine, kernel only ({N:,} rotors)", ker["numpy"]["II-1"]["best"], ker["numpy"]["five"]["best"]),
         ("numpy engine, monte_carlo (RNG + kernel)", mc["numpy"]["II-1"]["best"], mc["numpy"]["five"]["best"]),
-        (f"numba engine, kernel only ({N:,} rotors)", ker["numba"]["II-1"]["best"], ker["numba"]["five"]["best"]),
-        ("numba engine, monte_carlo (RNG + kernel)", mc["numba"]["II-1"]["best"], mc["numba"]["five"]["best"]),
-        ("numba kernel, parallel=True (not used by run_study)", ker["numba_parallel"]["II-1"]["best"],
-         ker["numba_parallel"]["five"]["best"]),
+        (f"numba serial kernel only ({N:,} rotors)", ker["numba"]["II-1"]["best"], ker["numba"]["five"]["best"]),
+        *((f"numba parallel=True kernel, {nt} thread{'s' if nt != '1' else ''}", r["II-1"]["best"], r["five"]["best"])
+          for nt, r in ker["numba_parallel_threads"].items()),
+        (f"numba engine, monte_carlo (RNG + kernel, {R['numba_threads']} threads)", mc["numba"]["II-1"]["best"],
+         mc["numba"]["five"]["best"]),
+        ("numba engine, monte_carlo, threads=1", mc["numba_threads1"]["II-1"]["best"],
+         mc["numba_threads1"]["five"]["best"]),
         ("random-number floor (block_normals+targets+motion_errors)", R["rng_floor_us"]["best"],
          R["rng_floor_us"]["best"]),
     ]
@@ -416,9 +454,11 @@ def report(R, study):
     R["speedup"] = {}
     for label, key, src in (("numpy engine, kernel only", "numpy_kernel", ker["numpy"]),
                             ("numpy engine, monte_carlo", "numpy_monte_carlo", mc["numpy"]),
-                            ("numba engine, kernel only", "numba_kernel", ker["numba"]),
+                            ("numba serial kernel only", "numba_kernel", ker["numba"]),
+                            ("numba parallel=True kernel", "numba_parallel_kernel", ker["numba_parallel"]),
                             ("numba engine, monte_carlo", "numba_monte_carlo", mc["numba"]),
-                            ("numba kernel, parallel=True", "numba_parallel_kernel", ker["numba_parallel"])):
+                            ("numba engine, monte_carlo, threads=1", "numba_monte_carlo_threads1",
+                             mc["numba_threads1"])):
         r = {f"{base}_{m}": ref[base][m]["best"] / src[m]["best"] for base in ("hand", "package") for m in ("II-1", "five")}
         R["speedup"][key] = r
         print(f"  {label:{w}s}  {r['hand_II-1']:10.0f}×  {r['hand_five']:10.0f}×  "
@@ -433,7 +473,8 @@ def report(R, study):
     fc = R.get("numba_fresh_compile")
     if fc:
         print(f"    numba fresh compile (empty cache, new process): import {fc['import_s']:.2f} s, "
-              f"first call {fc['first_call_s']:.2f} s, second call {1e3 * fc['second_call_s']:.2f} ms")
+              f"first call {fc['first_call_s']:.2f} s, second call {1e3 * fc['second_call_s']:.2f} ms, "
+              f"first parallel=True call {fc.get('parallel_first_call_s', float('nan')):.2f} s")
 
     nc = R["nc_instruction_us"]
     print("\n(e) one NC instruction, nc_instruction(rig, target, mode, study gains), one pose")

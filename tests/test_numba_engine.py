@@ -83,3 +83,57 @@ def test_explicit_numba_on_an_unsupported_model_is_an_error_not_a_silent_fallbac
         monte_carlo(rig, scenario, MODES, Compensation(), ModelOptions(pose_error="exact"),
                     samples=10, seed=1, engine="numba")
     assert resolve_engine(ModelOptions(), "auto", rig) == "numba"
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_parallel_kernel_is_bit_identical_whatever_the_thread_count(rig, scenario, threads):
+    import numba
+
+    tT, dq = _inputs(rig, scenario, n=700)
+    comp = Compensation(0.73, 0.60)
+    serial = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(gap="distance"), tT, dq)
+    prev = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        par = simulate_dockings_numba(rig, scenario, MODES, comp, ModelOptions(gap="distance"), tT, dq, parallel=True)
+    finally:
+        numba.set_num_threads(prev)
+    for mode in serial:
+        for x, y in zip(serial[mode], par[mode], strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_monte_carlo_numbers_do_not_depend_on_threads_workers_or_chunks(rig, scenario):
+    comp = Compensation(0.73, 0.60)
+    kw = dict(samples=2 * 4096 + 77, seed=5, engine="numba")
+    ref = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), threads=1, chunk_size=4096, **kw)
+    for extra in (dict(threads=2), dict(), dict(threads=2, chunk_size=100_000), dict(workers=2, chunk_size=4096)):
+        got = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **{"chunk_size": 4096, **extra, **kw})
+        for mode in ref:
+            for key in ("max", "std", "in_limits"):
+                np.testing.assert_array_equal(got[mode][key], ref[mode][key], err_msg=f"{extra} {mode}.{key}")
+
+
+def test_resolve_threads():
+    import numba
+
+    from tolerance.simulation import resolve_threads
+
+    assert resolve_threads("numpy") == 1
+    assert resolve_threads("numba", workers=2) == 1  # worker processes: single-threaded kernel
+    assert resolve_threads("numba") == numba.get_num_threads()
+    assert resolve_threads("numba", threads=1) == 1
+    assert resolve_threads("numba", threads=10_000) == numba.config.NUMBA_NUM_THREADS
+    with pytest.raises(ValueError, match="threads"):
+        resolve_threads("numba", threads=0)
+
+
+def test_run_study_records_threads_and_versions_are_cached(paper_study):
+    from tolerance.run import package_versions, run_study
+
+    res = run_study(paper_study, samples=300, seed=3, engine="numba", threads=1)
+    assert res.provenance["engine"] == "numba" and res.provenance["threads"] == 1
+    assert run_study(paper_study, samples=300, seed=3, engine="numpy").provenance["threads"] == 1
+    v = package_versions()
+    v["numpy"] = "changed"
+    assert package_versions()["numpy"] == np.__version__  # a copy each call

@@ -128,3 +128,28 @@ def test_bad_arguments(rig, scenario):
         _mc(rig, scenario, 0)
     with pytest.raises(ValueError, match="engine"):
         _mc(rig, scenario, 10, engine="gpu")
+
+
+def test_targets_closed_form_equals_the_matrix_products(rig, scenario):
+    """tT = Rx(α)·Ry(β)·Rz(γ)·R_nom and p_nom + σ·(x, y, z), as the stacked products give."""
+    from dataclasses import replace
+
+    from tolerance.kinematics import rot_x, rot_y, rot_z
+
+    z = block_normals(4, 0, 500, 12)[:, :6]
+    for sc in (scenario, replace(scenario, standoff=5.0)):
+        T_nom = rig.forward(sc.nominal_q)
+        R = rot_x(sc.sigma_tilt * z[:, 3]) @ rot_y(sc.sigma_tilt * z[:, 4]) @ rot_z(sc.sigma_roll * z[:, 5])
+        want = np.zeros((len(z), 4, 4))
+        want[:, :3, :3] = R @ T_nom[:3, :3]
+        want[:, :3, 3] = T_nom[:3, 3] + sc.sigma_position * z[:, :3] - sc.standoff * want[:, :3, 2]
+        want[:, 3, 3] = 1.0
+        got = targets(rig, sc, z)
+        assert got.flags.c_contiguous
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)  # mm; rotations agree to ~1e-16
+        np.testing.assert_allclose(got[:, :3, :3], want[:, :3, :3], rtol=0, atol=4e-16)
+
+
+def test_motion_errors_equal_the_matrix_product(rig):
+    z = block_normals(6, 0, 300, 12)[:, 6:]
+    np.testing.assert_allclose(motion_errors(rig, z), (z * rig.drives.sigma) @ rig.drives.G.T, rtol=1e-15, atol=1e-20)

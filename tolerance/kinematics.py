@@ -167,7 +167,13 @@ def exp_se3(e):
     # Taylor forms below 1e-8 rad keep full precision for tiny error rotations.
     s1 = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)
     s2 = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    K = delta(np.concatenate([np.zeros_like(w), w], axis=-1))[..., :3, :3]
+    K = np.zeros(w.shape[:-1] + (3, 3))  # skew(δ), the layout of delta()
+    K[..., 0, 1] = -w[..., 2]
+    K[..., 0, 2] = w[..., 1]
+    K[..., 1, 0] = w[..., 2]
+    K[..., 1, 2] = -w[..., 0]
+    K[..., 2, 0] = -w[..., 1]
+    K[..., 2, 1] = w[..., 0]
     out = np.zeros(e.shape[:-1] + (4, 4))
     out[..., :3, :3] = np.eye(3) + s1[..., None, None] * K + s2[..., None, None] * (K @ K)
     out[..., :3, 3] = e[..., :3]
@@ -195,7 +201,14 @@ def _apply_inverse_adjoint(U, e):
     """
     R = U[..., :3, :3]
     p = U[..., :3, 3]
-    d = e[..., :3] + np.cross(e[..., 3:], p)
+    w = e[..., 3:]
+    # δ × p written out (the products and differences np.cross forms, without its
+    # axis shuffling, which dominated at small N)
+    wxp = np.empty(np.broadcast_shapes(w.shape, p.shape))
+    wxp[..., 0] = w[..., 1] * p[..., 2] - w[..., 2] * p[..., 1]
+    wxp[..., 1] = w[..., 2] * p[..., 0] - w[..., 0] * p[..., 2]
+    wxp[..., 2] = w[..., 0] * p[..., 1] - w[..., 1] * p[..., 0]
+    d = e[..., :3] + wxp
     out = np.empty(np.broadcast_shapes(U.shape[:-2], e.shape[:-1]) + (6,))
     out[..., :3] = np.einsum("...ji,...j->...i", R, d)
     out[..., 3:] = np.einsum("...ji,...j->...i", R, e[..., 3:])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import os
 import platform
 import sys
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulation import RNG_BLOCK, monte_carlo, resolve_engine
+from .simulation import RNG_BLOCK, monte_carlo, resolve_engine, resolve_threads
 from .statistics import ModeStatistics, mode_statistics
 from .study import Study, load_study, study_from_dict
 
@@ -33,7 +34,16 @@ def _version(dist: str) -> str | None:
 
 
 def package_versions() -> dict:
-    """Versions of tolerance, Python and the libraries that shape its numbers."""
+    """Versions of tolerance, Python and the libraries that shape its numbers.
+
+    Looked up once per process (reading the installed packages' metadata takes tens
+    of milliseconds); every call returns a fresh copy.
+    """
+    return dict(_package_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> dict:
     from . import __version__
 
     return {
@@ -148,6 +158,7 @@ def run_study(
     chunk_size: int | None = None,
     workers: int = 1,
     engine: str = "auto",
+    threads: int | None = None,
     progress: bool = False,
 ) -> StudyResult:
     """Run the Monte Carlo docking study and compute its statistics.
@@ -166,6 +177,9 @@ def run_study(
         Worker processes; never changes the numbers.
     engine : ``"auto"``, ``"numpy"`` or ``"numba"``
         ``auto`` uses the compiled kernel where it applies.
+    threads : int, optional
+        Threads of the compiled kernel in a single process (default: all of
+        numba's; worker processes run one thread each); never changes the numbers.
     progress : bool
         Show a progress bar (tqdm, on stderr).
     """
@@ -179,6 +193,7 @@ def run_study(
         seed_source = "override"
     chunk = int(chunk_size or study.chunk_size)
     used_engine = resolve_engine(study.options, engine, study.rig)
+    used_threads = resolve_threads(used_engine, workers, threads)
 
     started = _dt.datetime.now(_dt.UTC)
     t0 = time.perf_counter()
@@ -191,7 +206,7 @@ def run_study(
         samples_out = monte_carlo(
             study.rig, study.scenario, study.modes, study.compensation, study.options,
             samples=study.samples, seed=study.seed, chunk_size=chunk, workers=workers,
-            engine=engine, progress=bar.update if bar is not None else None,
+            engine=engine, threads=used_threads, progress=bar.update if bar is not None else None,
         )
     finally:
         if bar is not None:
@@ -221,6 +236,7 @@ def run_study(
         "engine": used_engine,
         "chunk_size": chunk,
         "workers": workers,
+        "threads": used_threads,
         "started_utc": started.isoformat(timespec="seconds"),
         "simulation_time_s": round(t_sim, 4),
         "wall_time_s": round(wall, 4),

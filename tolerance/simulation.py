@@ -5,15 +5,16 @@ rotors. Block ``b`` draws its numbers from ``SeedSequence(seed, spawn_key=(b,))`
 always in the same order (per rotor: the six fixed-part pose normals x, y, z, α_F,
 β_F, γ_F, then one normal per drive source of the rig, e.g. Z, rear elevator, front
 elevator, Y, α, γ). A rotor's numbers therefore depend only on the seed and its
-index, never on how many rotors are processed at once or by how many workers:
-results are bit-identical whatever the chunk size, and the first ``M`` rotors of a
-larger run equal a run of ``M`` rotors. Every mode sees the same random numbers
-(common random numbers, spec §7 step 2).
+index, never on how many rotors are processed at once or by how many workers or
+threads: results are bit-identical whatever the chunk size, and the first ``M``
+rotors of a larger run equal a run of ``M`` rotors. Every mode sees the same random
+numbers (common random numbers, spec §7 step 2).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from .compensation import Compensation, Mode, end_frame_error, link_differentials, nc_commands
 from .docking import MeasuringCircle, gap_indexes, gaps
 from .errors import ToleranceError
-from .kinematics import delta, inverse_transform, rot_x, rot_y, rot_z
+from .kinematics import delta, inverse_transform
 from .rig import Rig
 
 __all__ = [
@@ -33,6 +34,8 @@ __all__ = [
     "motion_errors",
     "simulate_dockings",
     "monte_carlo",
+    "resolve_engine",
+    "resolve_threads",
 ]
 
 #: Rotors per random block. Part of the definition of a seed's random numbers:
@@ -66,32 +69,72 @@ def block_normals(seed: int, block: int, n_rotors: int, n_columns: int) -> np.nd
 
     ``n_rotors ≤ RNG_BLOCK``; a shorter block is a prefix of the full one.
     """
+    return _fill_normals(seed, block, np.empty((n_rotors, n_columns)))
+
+
+def _fill_normals(seed: int, block: int, out: np.ndarray) -> np.ndarray:
+    """:func:`block_normals` of block ``block`` written into ``out`` (C-contiguous
+    ``(n_rotors, n_columns)``), the same numbers in the same order."""
     ss = np.random.SeedSequence(seed, spawn_key=(block,))
-    return np.random.Generator(np.random.PCG64(ss)).standard_normal((n_rotors, n_columns))
+    return np.random.Generator(np.random.PCG64(ss)).standard_normal(out.shape, out=out)
 
 
 def targets(rig: Rig, scenario: Scenario, z_pose) -> np.ndarray:
-    """Target poses ``tT = T_F · Trans(z, −s)`` from pose normals ``(N, 6)`` (Eq. 16)."""
+    """Target poses ``tT = T_F · Trans(z, −s)`` from pose normals ``(N, 6)`` (Eq. 16).
+
+    ``T_F`` has the rotation ``Rx(α_F)·Ry(β_F)·Rz(γ_F)·R_nom`` and the position
+    ``p_nom + σ_p·(x_F, y_F, z_F)``. The rotation is written out in closed form and
+    multiplied by ``R_nom`` entry by entry, one contiguous array of N values per
+    matrix entry (no stack of 3×3 matrix products).
+    """
     z_pose = np.asarray(z_pose, dtype=float)
     T_nom = rig.forward(scenario.nominal_q)
+    Rn = T_nom[:3, :3]
     n = z_pose.shape[0]
-    T = np.zeros((n, 4, 4))
-    R = (
-        rot_x(scenario.sigma_tilt * z_pose[:, 3])
-        @ rot_y(scenario.sigma_tilt * z_pose[:, 4])
-        @ rot_z(scenario.sigma_roll * z_pose[:, 5])
+    zt = z_pose.T
+    a = scenario.sigma_tilt * zt[3]
+    b = scenario.sigma_tilt * zt[4]
+    g = scenario.sigma_roll * zt[5]
+    ca, sa = np.cos(a), np.sin(a)
+    cb, sb = np.cos(b), np.sin(b)
+    cg, sg = np.cos(g), np.sin(g)
+    sasb, casb = sa * sb, ca * sb
+    R = (  # Rx(α)·Ry(β)·Rz(γ), row by row
+        (cb * cg, -(cb * sg), sb),
+        (sasb * cg + ca * sg, ca * cg - sasb * sg, -(sa * cb)),
+        (sa * sg - casb * cg, casb * sg + sa * cg, ca * cb),
     )
-    T[:, :3, :3] = R @ T_nom[:3, :3]
-    T[:, :3, 3] = T_nom[:3, 3] + scenario.sigma_position * z_pose[:, :3]
-    T[:, 3, 3] = 1.0
+    Tt = np.zeros((4, 4, n))  # entry-major: Tt[i, j] is T[:, i, j]
+    for i in range(3):
+        for j in range(3):
+            terms = [R[i][k] * Rn[k, j] for k in range(3) if Rn[k, j] != 0.0]
+            if terms:
+                entry = Tt[i, j]
+                np.copyto(entry, terms[0])
+                for t in terms[1:]:
+                    entry += t
+        np.multiply(zt[i], scenario.sigma_position, out=Tt[i, 3])
+        Tt[i, 3] += T_nom[i, 3]
+    Tt[3, 3] = 1.0
     if scenario.standoff:
-        T[:, :3, 3] -= scenario.standoff * T[:, :3, 2]
-    return T
+        Tt[:3, 3] -= scenario.standoff * Tt[:3, 2]
+    return np.ascontiguousarray(Tt.transpose(2, 0, 1))
 
 
 def motion_errors(rig: Rig, z_drives) -> np.ndarray:
-    """Joint motion errors ``Δq = G·(σ ⊙ z)`` from drive normals (Eq. 17), ``(N, n)``."""
-    return (np.asarray(z_drives, dtype=float) * rig.drives.sigma) @ rig.drives.G.T
+    """Joint motion errors ``Δq = G·(σ ⊙ z)`` from drive normals (Eq. 17), ``(N, n)``.
+
+    Summed term by term over the non-zero entries of ``G`` (mostly one per joint),
+    without a BLAS call.
+    """
+    zs = np.asarray(z_drives, dtype=float) * rig.drives.sigma
+    G = rig.drives.G
+    out = np.zeros(zs.shape[:-1] + (G.shape[0],))
+    for j in range(G.shape[0]):
+        col = out[..., j]
+        for k in np.flatnonzero(G[j]):
+            col += zs[..., k] if G[j, k] == 1.0 else zs[..., k] * G[j, k]
+    return out
 
 
 def simulate_dockings(
@@ -182,16 +225,58 @@ def _engine(options: ModelOptions, engine: str, rig: Rig | None = None):
 
 
 def _run_chunk(args):
-    """Simulate random blocks ``[first, last)``; top level so worker processes can run it."""
-    rig, scenario, modes, comp, options, seed, samples, first, last, engine = args
-    fn, _ = _engine(options, engine, rig)
+    """Simulate random blocks ``[first, last)``; top level so worker processes can run it.
+
+    ``threads > 1`` runs the numba engine's ``parallel=True`` kernel on that many
+    numba threads (bit-identical to the serial kernel).
+    """
+    rig, scenario, modes, comp, options, seed, samples, first, last, engine, threads = args
+    fn, name = _engine(options, engine, rig)
     n_cols = N_POSE_NORMALS + len(rig.drives.sources)
-    z = np.concatenate(
-        [block_normals(seed, b, min(RNG_BLOCK, samples - b * RNG_BLOCK), n_cols) for b in range(first, last)]
-    )
+    lo, hi = first * RNG_BLOCK, min(samples, last * RNG_BLOCK)
+    z = np.empty((hi - lo, n_cols))
+    for b in range(first, last):
+        _fill_normals(seed, b, z[b * RNG_BLOCK - lo : min(hi, (b + 1) * RNG_BLOCK) - lo])
     tT = targets(rig, scenario, z[:, :N_POSE_NORMALS])
     dq = motion_errors(rig, z[:, N_POSE_NORMALS:])
-    return first * RNG_BLOCK, fn(rig, scenario, modes, comp, options, tT, dq)
+    if name == "numba" and threads > 1:
+        with _numba_threads(threads):
+            return lo, fn(rig, scenario, modes, comp, options, tT, dq, parallel=True)
+    return lo, fn(rig, scenario, modes, comp, options, tT, dq)
+
+
+@contextmanager
+def _numba_threads(n: int):
+    """numba's thread count of the calling thread set to ``n``, restored afterwards."""
+    import numba
+
+    prev = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
+
+
+def resolve_threads(engine: str, workers: int = 1, threads: int | None = None) -> int:
+    """Compiled-kernel threads per process that :func:`monte_carlo` uses.
+
+    ``engine`` is the engine that runs (``"numpy"`` or ``"numba"``, as from
+    :func:`resolve_engine`). The NumPy engine and worker processes (``workers > 1``,
+    one single-threaded kernel per process, so that processes × threads never exceed
+    the cores asked for) use 1; otherwise ``threads``, default numba's current thread
+    count (all cores unless ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads`` say
+    otherwise), at most ``NUMBA_NUM_THREADS``. Never changes the numbers.
+    """
+    if threads is not None and int(threads) < 1:
+        raise ValueError(f"threads must be ≥ 1; got {threads}")
+    if engine != "numba" or workers > 1:
+        return 1
+    import numba
+
+    if threads is None:
+        return int(numba.get_num_threads())
+    return max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))
 
 
 ENGINES = ("auto", "numpy", "numba")
@@ -214,20 +299,26 @@ def monte_carlo(
     chunk_size: int = 4 * RNG_BLOCK,
     workers: int = 1,
     engine: str = "auto",
+    threads: int | None = None,
     progress: Callable[[int], None] | None = None,
 ):
     """Monte Carlo over ``samples`` rotors in chunks of whole random blocks.
 
     Memory is bounded by ``chunk_size`` (rounded up to whole random blocks) times
     the number of workers, plus the per-rotor outputs. The numbers do not depend on
-    ``chunk_size`` or ``workers``. Returns ``{mode: {"max": (M,), "std": (M,),
-    "in_limits": (M,) bool}}``.
+    ``chunk_size``, ``workers`` or ``threads``. Returns ``{mode: {"max": (M,), "std":
+    (M,), "in_limits": (M,) bool}}``.
+
+    With the numba engine and one process the compiled kernel spreads each chunk
+    over ``threads`` numba threads (default: all; see :func:`resolve_threads`);
+    worker processes (``workers > 1``) each run the single-threaded kernel.
     """
     if samples < 1:
         raise ValueError(f"samples must be ≥ 1; got {samples}")
     if workers < 1:
         raise ValueError(f"workers must be ≥ 1; got {workers}")
-    _engine(options, engine, rig)  # fail early on a bad or unsupported engine
+    _, used = _engine(options, engine, rig)  # fail early on a bad or unsupported engine
+    n_threads = resolve_threads(used, workers, threads)
     blocks_per_chunk = max(1, -(-int(chunk_size) // RNG_BLOCK))
     modes = tuple(modes)
     out = {
@@ -240,7 +331,8 @@ def monte_carlo(
     }
     n_blocks = -(-samples // RNG_BLOCK)
     jobs = [
-        (rig, scenario, modes, comp, options, seed, samples, b, min(b + blocks_per_chunk, n_blocks), engine)
+        (rig, scenario, modes, comp, options, seed, samples, b, min(b + blocks_per_chunk, n_blocks), engine,
+         n_threads)
         for b in range(0, n_blocks, blocks_per_chunk)
     ]
 

@@ -88,14 +88,20 @@ def describe(x, *, confidence: float = 0.95, upper: str = "percentile") -> Summa
     mean = float(x.mean())
     sd = float(x.std(ddof=1))
     sem = sd / np.sqrt(n)
-    tq = float(stats.t.ppf(0.5 + confidence / 2, n - 1))
-    p = np.percentile(x, [2.5, 50.0, 97.5])
-    if upper == "percentile":
-        up = float(np.percentile(x, 100 * (0.5 + confidence / 2)))
-    elif upper == "normal":
-        up = mean + float(stats.norm.ppf(0.5 + confidence / 2)) * sd
-    else:
+    if upper not in UPPER_KINDS:
         raise ValueError(f"upper must be one of {UPPER_KINDS}; got {upper!r}")
+    tq = float(stats.t.ppf(0.5 + confidence / 2, n - 1))
+    # every percentile from one partial sort (the upper one is 97.5 at 95 %)
+    q = [2.5, 50.0, 97.5]
+    if upper == "percentile":
+        q_up = 100 * (0.5 + confidence / 2)
+        if q_up not in q:
+            q.append(q_up)
+    p = np.percentile(x, q)
+    if upper == "percentile":
+        up = float(p[q.index(q_up)])
+    else:
+        up = mean + float(stats.norm.ppf(0.5 + confidence / 2)) * sd
     return Summary(
         n=n,
         mean=mean,
