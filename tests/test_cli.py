@@ -124,3 +124,14 @@ def test_csv_samples_and_frame(tmp_path):
     assert list(df.index) == ["none", "I", "II-1", "II-2", "II-3"]
     assert df.loc["II-2", ("max_gap_mm", "mean")] == pytest.approx(frame["II-2.max_gap_mm"].mean(), rel=1e-8)
     assert df.loc["I", ("qualified", "rate")] == result.statistics["I"].qualified_rate
+
+
+def test_threads_option_does_not_change_numbers(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, extra in ((a, ["--threads", "1"]), (b, ["--threads", "2"])):
+        assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "5000", "--seed", "2", "--no-report", "-q",
+                     *extra]) == 0
+    ra, rb = (json.loads((p / "results.json").read_text()) for p in (a, b))
+    assert ra["modes"] == rb["modes"]
+    assert ra["provenance"]["threads"] == 1
+    assert rb["provenance"]["threads"] in (1, 2)  # capped by the cores numba sees

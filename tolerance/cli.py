@@ -63,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true", help="replace an existing results folder")
     r.add_argument("--workers", type=_positive_int, default=1, metavar="W", help="worker processes (numbers do not change)")
     r.add_argument("--chunk-size", type=_positive_int, metavar="R", help="rotors per chunk (memory bound; numbers do not change)")
+    r.add_argument("--threads", type=_positive_int, metavar="T",
+                   help="numba threads (default: all cores; numbers do not change)")
     r.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto", help="computation engine (default auto)")
     g = r.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
@@ -234,7 +236,7 @@ def _cmd_run(args) -> int:
         progress = sys.stderr.isatty() and not args.quiet
     result = run_study(
         study, samples=args.samples, seed=args.seed, chunk_size=args.chunk_size,
-        workers=args.workers, engine=args.engine, progress=progress,
+        workers=args.workers, engine=args.engine, progress=progress, threads=args.threads,
     )
     result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
     errors: list[str] = []
