@@ -141,3 +141,13 @@ def test_accuracy_report_with_a_sensitivity_section(run_dir, sens_dir, tmp_path)
     top = data["modes"]["none"]["axial"]["ranking"][0]
     assert f"{top['ST']:.3f} ± {top['ST_conf']:.3f}" in text
     assert "6. Provenance" in text  # sensitivity became section 5, provenance moved to 6
+
+
+def test_sensitivity_subfolder_joins_the_accuracy_report(run_dir, sens_dir, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    shutil.copytree(sens_dir, run / "sensitivity")
+    out = R.write_report(run, html=True, pdf=False)
+    assert "5. Sensitivity" in out["html"].read_text()

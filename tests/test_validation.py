@@ -308,3 +308,14 @@ def test_validation_folder_records_the_simulation_it_used(tmp_path):
     assert resolved["study"]["samples"] == 3000 and resolved["study"]["seed"] == 5
     assert (out / "simulation" / "results.json").is_file()
     assert "tolerance validate" in (out / "study.toml").read_text().splitlines()[1]
+
+
+def test_fixed_part_pose_columns_are_checked_and_carried(tmp_path, good_rows):
+    rows, _ = good_rows
+    cols = ",fixed_pose_x_mm,fixed_pose_y_mm,fixed_pose_z_mm,fixed_pose_alpha_deg,fixed_pose_beta_deg,fixed_pose_gamma_deg"
+    pose = ",1000.1,400.2,1400.3,0.01,-0.02,0.5"
+    m = load_measurements(_write(tmp_path / "p.csv", [r + pose for r in rows], HEADER + cols))
+    assert list(m.dockings["fixed_pose_gamma_deg"]) == [0.5] * 3
+    bad = [r + (pose if i else pose.replace("0.5", "0.6")) for i, r in enumerate(rows)]
+    with pytest.raises(DataFileError, match="column fixed_pose_gamma_deg: differs within docking 'd0'"):
+        load_measurements(_write(tmp_path / "q.csv", bad, HEADER + cols))

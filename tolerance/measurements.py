@@ -13,6 +13,8 @@ column                        meaning
 ``work_x_mm`` … ``_z_mm``     the same point on the workpiece's end face
 ``standoff_mm`` (optional)    commanded stand-off s of the measured step (default 0)
 ``fixed_axis_x/_y/_z`` (opt.) fixed part's axis direction n_F in CMM axes (default +z)
+``fixed_pose_x_mm`` …         (opt.) the fixed part's measured pose (x, y, z in mm; alpha, beta,
+``fixed_pose_gamma_deg``      gamma in degrees): checked and carried into the per-docking table
 ``timestamp``, ``notes``,     optional, carried through (any other column is an error,
 ``operator``, ``extra_*``     so that a misspelt ``standof_mm`` cannot pass unnoticed)
 ============================  ==========================================================
@@ -68,7 +70,10 @@ def _rows(where, idx) -> str:
     return text + (f" and {len(idx) - _MAX_LISTED} more" if len(idx) > _MAX_LISTED else "")
 
 
-_KNOWN = {"group", "docking", "point", "standoff_mm", "standoff_um", *_AXIS, *_TEXT_OPTIONAL, "operator"}
+#: Optional per-docking fixed-part pose (as the CMM measured it before the docking): checked, carried through.
+_POSE = ("fixed_pose_x_mm", "fixed_pose_y_mm", "fixed_pose_z_mm",
+         "fixed_pose_alpha_deg", "fixed_pose_beta_deg", "fixed_pose_gamma_deg")
+_KNOWN = {"group", "docking", "point", "standoff_mm", "standoff_um", *_AXIS, *_POSE, *_TEXT_OPTIONAL, "operator"}
 
 
 def _read(path: Path):
@@ -274,6 +279,9 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
             raise DataFileError(f"{path}: {label} {lineno[i]}: columns fixed_axis_x/_y/_z: zero vector")
 
     per_docking = {"standoff": standoff, "axis": axis}
+    pose_cols = [c for c in _POSE if c in frame.columns]
+    for c in pose_cols:
+        per_docking[c] = _numeric(frame, c, path, label, lineno)
     for name, values in per_docking.items():
         for k in ids:
             r = rows_of[k]
@@ -281,7 +289,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
             diff = np.any(v != v[0], axis=-1) if v.ndim > 1 else v != v[0]
             if diff.any():
                 j = r[int(np.argmax(diff))]
-                col = scol[0] if name == "standoff" else "fixed_axis_x/_y/_z"
+                col = {"standoff": scol[0] if scol else "standoff", "axis": "fixed_axis_x/_y/_z"}.get(name, name)
                 raise DataFileError(
                     f"{path}: {label} {lineno[j]}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
                     "(a per-docking value must be the same on all its points)"
@@ -302,6 +310,8 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
         "std_gap_mm": sd,
         "first_" + label: lineno[order.min(axis=1)],
     })
+    for c in pose_cols:
+        out[c] = per_docking[c][first_row]
     for col in [*_TEXT_OPTIONAL, "operator", *(c for c in frame.columns if c.startswith("extra_"))]:
         if col in frame.columns:
             out[col] = frame[col].astype(str).to_numpy()[first_row]

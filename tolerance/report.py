@@ -704,9 +704,10 @@ def write_report(
 ) -> dict:
     """Render the report of a results folder; returns ``{"pdf": path, "html": path, "seconds": t}``.
 
-    ``run_dir`` is a Monte Carlo results folder (accuracy report) or a sensitivity
-    folder (sensitivity report). ``sensitivity`` (a sensitivity folder) adds a
-    sensitivity section to an accuracy report. Files go into ``out_dir`` (default:
+    ``run_dir`` is a Monte Carlo results folder (accuracy report), a sensitivity
+    folder or a validation folder. ``sensitivity`` / ``validation`` (such folders)
+    add their sections to an accuracy report; subfolders ``sensitivity/`` and
+    ``validation/`` of the run folder are added without being named. Files go into ``out_dir`` (default:
     the folder itself): ``report.pdf``, ``report.html`` if ``html``, and the figures
     in ``figures/``. Each file is written atomically; nothing else in the folder is
     touched. ``shown_as`` is the folder name the report prints (for a folder still
@@ -726,6 +727,11 @@ def write_report(
     else:
         run = load_run(run_dir)
         run.path = shown
+        # a sensitivity or validation result kept inside the run folder joins the report by itself
+        if sensitivity is None and (run_dir / "sensitivity" / SENSITIVITY_JSON).is_file():
+            sensitivity = run_dir / "sensitivity"
+        if validation is None and (run_dir / "validation" / VALIDATION_JSON).is_file():
+            validation = run_dir / "validation"
         sens = load_sensitivity(sensitivity) if sensitivity is not None else None
         val = load_validation(validation) if validation is not None else None
         text, figs = render_html(run, report_date=report_date, sensitivity=sens, validation=val)
