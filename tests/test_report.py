@@ -151,3 +151,15 @@ def test_sensitivity_subfolder_joins_the_accuracy_report(run_dir, sens_dir, tmp_
     shutil.copytree(sens_dir, run / "sensitivity")
     out = R.write_report(run, html=True, pdf=False)
     assert "5. Sensitivity" in out["html"].read_text()
+
+
+def test_upper_limit_label_follows_the_confidence(tmp_path):
+    from .conftest import ROOT
+
+    study = tmp_path / "c90.toml"
+    study.write_text(STUDY_FILE.read_text().replace("confidence = 0.95", "confidence = 0.90").replace(
+        'rig = "../data/rigs/zhou2022.toml"', f'rig = "{ROOT / "data" / "rigs" / "zhou2022.toml"}"'))
+    out = tmp_path / "r"
+    assert main(["run", str(study), "-o", str(out), "--samples", "2000", "--no-report", "-q"]) == 0
+    html = R.write_report(out, html=True, pdf=False)["html"].read_text()
+    assert "95th percentile" in html and "97.5th" not in html and "90 % interval" in html

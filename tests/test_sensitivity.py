@@ -282,3 +282,32 @@ def test_sensitivity_folder_records_overrides(tmp_path):
     again = tmp_path / "again"
     assert main(["sensitivity", str(out / "study.toml"), "-o", str(again), "--no-progress", "--no-report", "-q"]) == 0
     assert json.loads((again / "sensitivity.json").read_text())["modes"] == data["modes"]
+
+
+def test_seed_zero_is_reproducible_too(sens_study):
+    names = ["link1.dalpha", "link5.dtheta", "link4.da"]
+    su = _small(setup(sens_study, samples=16, seed=0), names, outputs=("axial",))
+    a, b = (json.dumps(run_sensitivity(su).to_dict()["modes"], sort_keys=True) for _ in range(2))
+    assert a == b
+
+
+def test_known_static_rig_means_unidentified_deviations(sens_study):
+    su = setup(sens_study, samples=16)
+    X = np.zeros((1, len(su.inputs)))
+    ident = evaluate(su, X)  # every static error is 0 and known
+    rig = evaluate(replace(su, known_static="rig"), X)  # the rig's values, known; no deviation
+    assert ident["II-2"]["max_gap"][0] < 1e-12
+    # with no deviation the "rig" row is the paper rig at its identified static errors: the Monte Carlo's premise
+    from tolerance.simulation import simulate_dockings, targets
+
+    st = sens_study
+    tT = targets(st.rig, st.scenario, np.zeros((1, 6)))
+    ref = simulate_dockings(st.rig, st.scenario, su.modes, st.compensation, st.options, tT, np.zeros((1, 6)))
+    assert rig["II-2"]["max_gap"][0] == pytest.approx(ref["II-2"][0][0], rel=1e-9)
+
+
+def test_bounded_normal_stays_in_band_for_large_k():
+    for k in (3.0, 8.0, 8.5, 10.0, 20.0):
+        x = Input("p", "p", "static", 0, "normal", 1.0, k, "mm").ppf(np.array([0, 1 / 3, 2 / 3, 1.0]), bounded=True)
+        assert np.all(np.isfinite(x)) and x[0] == pytest.approx(-1.0) and x[-1] == pytest.approx(1.0)
+        assert x[1] == pytest.approx(-x[2])

@@ -319,3 +319,56 @@ def test_fixed_part_pose_columns_are_checked_and_carried(tmp_path, good_rows):
     bad = [r + (pose if i else pose.replace("0.5", "0.6")) for i, r in enumerate(rows)]
     with pytest.raises(DataFileError, match="column fixed_pose_gamma_deg: differs within docking 'd0'"):
         load_measurements(_write(tmp_path / "q.csv", bad, HEADER + cols))
+
+
+def test_bom_quoted_newline_blank_preamble_and_trailing_comma(tmp_path, good_rows):
+    rows, expect = good_rows
+    text = "\n# exported\n\n" + HEADER + ",notes\n" + "\n".join(r + ',"line one\nline two"' for r in rows) + "\n"
+    path = tmp_path / "x.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    m = load_measurements(path)
+    assert m.comments == ["exported"] and list(m.dockings["notes"]) == ["line one\nline two"] * 3
+    np.testing.assert_allclose(m.dockings["max_gap_mm"], [e[0] for e in expect], atol=2e-6)
+    path.write_text(HEADER + ",\n" + "\n".join(r + "," for r in rows) + "\n")
+    with pytest.raises(DataFileError, match="line 1: column 10 of the header has no name"):
+        load_measurements(path)
+
+
+def test_parquet_null_and_float_ids(tmp_path):
+    import pandas as pd
+
+    m = load_measurements(BENCH)
+    frame = pd.read_csv(BENCH, comment="#")
+    bad = frame.copy()
+    bad.loc[bad["docking"] == "none-02", "docking"] = None
+    bad.to_parquet(tmp_path / "n.parquet")
+    with pytest.raises(DataFileError, match=r"row 13.*column docking: empty value"):
+        load_measurements(tmp_path / "n.parquet")
+    ids = frame.copy()
+    ids["docking"] = ids["docking"].str[-2:].astype(float)
+    ids.to_parquet(tmp_path / "f.parquet")
+    got = load_measurements(tmp_path / "f.parquet")
+    assert got.dockings["docking"].iloc[0] == "1"
+    np.testing.assert_allclose(got.dockings["max_gap_mm"], m.dockings["max_gap_mm"])
+
+
+def test_no_applicable_criterion_is_not_a_pass(study):
+    sim = _sim()
+    spec = replace_spec(study.validation, criteria=["decline", "qualified"])
+    res = compare({"none": (sim.samples["none"]["max"], sim.samples["none"]["std"])}, sim, spec, threshold=0.08)
+    assert not res["passed"] and res["verdicts"][0]["criterion"] == "none"
+
+
+def test_pooled_qualified_rate(study):
+    sim = _sim()
+    x = np.linspace(0.02, 0.04, 50)
+    y = x.copy()
+    y[:2] = 0.09  # 2 failures in one group: 96 % there, 98 % pooled
+    spec = replace_spec(study.validation, criteria=["qualified"], qualified_rate_min=0.98)
+    measured = {"none": (x, x / 3), "II-2": (y, y / 3)}
+    sim.results["modes"]["I"] = sim.results["modes"]["II-2"]
+    sim.samples["I"] = sim.samples["II-2"]
+    measured["I"] = (x, x / 3)
+    assert not compare(measured, sim, spec, threshold=0.08)["passed"]
+    pooled = compare(measured, sim, replace_spec(spec, qualified_pooled=True), threshold=0.08)
+    assert pooled["passed"] and pooled["verdicts"][0]["value"] == pytest.approx(0.98)

@@ -95,25 +95,34 @@ def _read(path: Path):
     if suffix not in (".csv", ".txt"):
         raise DataFileError(f"{path}: unknown measurement format {suffix!r} (use .csv or .parquet)")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (Excel's "CSV UTF-8") is dropped
     except UnicodeDecodeError as exc:
         raise DataFileError(f"{path}: not UTF-8 text ({exc})") from None
-    lines = text.splitlines()
-    comments = []
-    for line in lines:
-        if not line.startswith("#"):
+    import io
+
+    lines = io.StringIO(text, newline="").readlines()  # physical lines, ends kept (\n, \r\n)
+    comments, skip = [], 0
+    for line in lines:  # the preamble: comment lines (and blank lines among them)
+        if line.startswith("#"):
+            comments.append(line[1:].strip())
+        elif line.strip():
             break
-        comments.append(line[1:].strip())
+        skip += 1
     header, rows, numbers = None, [], []
-    reader = csv.reader(lines[len(comments):], skipinitialspace=True)
+    reader = csv.reader(io.StringIO("".join(lines[skip:]), newline=""), skipinitialspace=True)
     try:
         for fields in reader:
-            lineno = len(comments) + reader.line_num
+            lineno = skip + reader.line_num
             if not fields or all(not f.strip() for f in fields):
                 continue  # blank line
             if header is None:
                 header = [f.strip() for f in fields]
                 header_line = lineno
+                if "" in header:
+                    raise DataFileError(
+                        f"{path}: line {lineno}: column {header.index('') + 1} of the header has no name "
+                        "(a trailing comma?)"
+                    )
                 dup = sorted({h for h in header if header.count(h) > 1})
                 if dup:
                     raise DataFileError(f"{path}: line {lineno}: column(s) {', '.join(dup)} given twice in the header")
@@ -126,7 +135,7 @@ def _read(path: Path):
             rows.append(fields)
             numbers.append(lineno)
     except csv.Error as exc:
-        raise DataFileError(f"{path}: line {len(comments) + reader.line_num}: not readable as CSV ({exc})") from None
+        raise DataFileError(f"{path}: line {skip + reader.line_num}: not readable as CSV ({exc})") from None
     if header is None:
         raise DataFileError(f"{path}: no header line")
     return pd.DataFrame(rows, columns=header, dtype=str), comments, "line", np.array(numbers, dtype=int)
@@ -159,6 +168,21 @@ def _numeric(frame, col: str, path: Path, label: str, lineno):
             f"{int(nan.sum())} such row(s); fix or remove the docking explicitly"
         )
     return values
+
+
+def _text(col):
+    """An id column as stripped text; nulls become "" (reported as empty values) and
+    whole floats lose their ".0" (a Parquet writer may store ids 1, 2, … as floats)."""
+    import pandas as pd
+
+    def one(v):
+        if v is None or (isinstance(v, float) and not np.isfinite(v)) or v is pd.NA:
+            return ""
+        if isinstance(v, float) and v.is_integer():
+            return str(int(v))
+        return str(v).strip()
+
+    return pd.Series([one(v) for v in col], index=col.index, dtype=object)
 
 
 def _unit_column(frame, base: str, path: Path) -> tuple[str, float]:
@@ -206,7 +230,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
         col, factor = _unit_column(frame, base, path)
         coords[base] = _numeric(frame, col, path, label, lineno) * factor
 
-    group = frame["group"].astype(str).str.strip()
+    group = _text(frame["group"])
     if (group == "").any():
         rows = [lineno[i] for i in np.flatnonzero((group == "").to_numpy())]
         raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column group: empty value")
@@ -219,7 +243,7 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
                 f"{path}: {label} {_rows(path, rows)}: column group: \"{group[bad].iloc[0]}\" is not a mode of the "
                 f"simulation ({', '.join(allowed)})"
             )
-    docking = frame["docking"].astype(str).str.strip()
+    docking = _text(frame["docking"])
     if (docking == "").any():
         rows = [lineno[i] for i in np.flatnonzero((docking == "").to_numpy())]
         raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column docking: empty value")

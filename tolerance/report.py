@@ -279,6 +279,12 @@ def _model_notes(study, results: dict) -> list[str]:
     return notes
 
 
+def _upper(results: dict) -> str:
+    from .statistics import upper_label
+
+    return upper_label(results["upper_limit"], results["confidence"])
+
+
 def _conclusion(results: dict, target: float) -> list[str]:
     modes = results["modes"]
     ref = results.get("reference_mode")
@@ -294,7 +300,7 @@ def _conclusion(results: dict, target: float) -> list[str]:
     if ref is not None and best != ref:
         text += (
             f"; against {ref}, mean max(Δ) declines by {f_decline(b['max_gap_mm']['decline_mean_pct'])} % "
-            f"and its 95 % upper limit by {f_decline(b['max_gap_mm']['decline_upper_pct'])} %."
+            f"and its upper limit U95 ({_upper(results)}) by {f_decline(b['max_gap_mm']['decline_upper_pct'])} %."
         )
     else:
         text += "."
@@ -416,7 +422,7 @@ def _scenario_tables(study, results: dict) -> list[dict]:
     circ = sc.circle
     model = results["model"]
     comp = study.compensation
-    upper = "97.5th percentile" if results["upper_limit"] == "percentile" else "mean + 1.96·SD (normal)"
+    upper = _upper(results)
     rows = [
         {"key": "Nominal docking configuration", "value": nominal},
         {"key": "Pre-docking stand-off", "value": f"{sc.standoff:g} mm"},
@@ -433,7 +439,7 @@ def _scenario_tables(study, results: dict) -> list[dict]:
          + (" (calibrated to the paper; 1 = principled)" if (comp.kappa, comp.lam) != (1.0, 1.0) else " (principled)")},
         {"key": "β excluded from compensation", "value": "yes" if comp.exclude_beta else "no"},
         {"key": "Qualified", "value": f"max(Δ) ≤ {results['threshold_mm']:g} mm; target rate {100 * study.qualified_rate_target:g} %"},
-        {"key": "Upper limit of the 95 % interval (U95)", "value": upper},
+        {"key": f"Upper limit of the {100 * results['confidence']:g} % interval (U95)", "value": upper},
         {"key": "Confidence level of intervals", "value": f"{100 * results['confidence']:g} % (mean: Student t; rate: Wilson)"},
     ]
     return [_kv("Docking task, model and compensation", [(r["key"], r["value"]) for r in rows])]
@@ -498,7 +504,7 @@ def build_context(
     study = run.study
     title = res["study"].get("title") or res["study"]["name"]
     date = report_date or _dt.date.today().isoformat()
-    upper = "97.5th percentile" if res["upper_limit"] == "percentile" else "mean + 1.96·SD"
+    upper = _upper(res)
     glance = _kv("Run at a glance", [
         ("Rig", f"{study.rig.name}: {study.rig.title}"),
         ("Rotors simulated", f"{res['samples']:,} (seed {res['seed']})"),

@@ -12,9 +12,10 @@ estimates the indices.
 Model evaluation per row: the static errors not listed as inputs keep the rig's
 values (× the study's static_scale); motion errors not listed are zero; the
 fixed-part pose is nominal unless ``fixed_part = "inputs"``. With
-``known_static = "inputs"`` (default) the compensator knows each row's static errors
-(the premise of the Monte Carlo: the static errors are identified); with ``"rig"``
-it knows only the rig file's values, so the inputs act as unidentified errors.
+``known_static = "inputs"`` (default) each static input *is* that static error and
+the compensator knows it (the premise of the Monte Carlo: the static errors are
+identified); with ``"rig"`` each static input is an unidentified deviation added to
+the rig file's value, and the compensator knows only the rig file's values.
 """
 
 from __future__ import annotations
@@ -117,9 +118,11 @@ class Input:
         if self.distribution == "truncnorm":
             return stats.truncnorm(-self.k, self.k, scale=t / self.k).ppf(u)
         sigma = t / self.k
-        if bounded:
+        if bounded:  # symmetric in u, so both ends map to exactly ∓t even for large k
             lo = stats.norm.cdf(-self.k)
-            return sigma * stats.norm.ppf(lo + (1.0 - 2.0 * lo) * u)
+            w = np.minimum(u, 1.0 - u)
+            z = stats.norm.ppf(lo + (1.0 - 2.0 * lo) * w)
+            return sigma * np.where(u <= 0.5, z, -z)
         tiny = np.finfo(float).eps
         return sigma * stats.norm.ppf(np.clip(u, tiny, 1.0 - tiny))
 
@@ -310,6 +313,7 @@ def evaluate(su: SensitivitySetup, X, *, progress=None) -> dict:
     X = np.asarray(X, dtype=float)
     N = X.shape[0]
     out = {m.name: {o: np.empty(N) for o in su.outputs} for m in su.modes}
+    outside = {m.name: 0 for m in su.modes}
     static_cols = [(j, i.index) for j, i in enumerate(su.inputs) if i.kind == "static"]
     motion_cols = [(j, i.index) for j, i in enumerate(su.inputs) if i.kind == "motion"]
     pose_cols = [(j, i.index) for j, i in enumerate(su.inputs) if i.kind == "fixed_part"]
@@ -321,7 +325,10 @@ def evaluate(su: SensitivitySetup, X, *, progress=None) -> dict:
         n = x.shape[0]
         static = np.broadcast_to(rig.static_errors, (n, chain.n_params)).copy()
         for j, idx in static_cols:
-            static[:, idx] = x[:, j]
+            if su.known_static == "inputs":
+                static[:, idx] = x[:, j]  # the input is the (identified) static error
+            else:
+                static[:, idx] += x[:, j]  # the input is an unidentified deviation from the rig's value
         dq = np.zeros((n, chain.n_links))
         for j, idx in motion_cols:
             dq[:, idx] = x[:, j]
@@ -332,13 +339,16 @@ def evaluate(su: SensitivitySetup, X, *, progress=None) -> dict:
         known = comp.known_static(rig, static) if su.known_static == "inputs" else None
         res = simulate_dockings(rig, sc, su.modes, comp, study.options, tT, dq, static=static, known=known, pose=True)
         for m in su.modes:
-            mx, sd, _ok, pose = res[m.name]
+            mx, sd, ok, pose = res[m.name]
+            outside[m.name] += int(n - np.count_nonzero(ok))
             values = {"max_gap": mx, "std_gap": sd, "pass": (mx <= study.threshold).astype(float),
                       "axial": pose[:, 0], "tilt_x": pose[:, 1], "tilt_y": pose[:, 2]}
             for o in su.outputs:
                 out[m.name][o][lo : lo + n] = values[o]
         if progress is not None:
             progress(n)
+    for m in su.modes:
+        out[m.name]["_outside_limits"] = outside[m.name]
     return out
 
 
@@ -378,6 +388,12 @@ def linear_contributions(su: SensitivitySetup) -> dict:
 
 
 # --------------------------------------------------------------------------- analysis
+
+
+def salib_seed(seed: int) -> int:
+    """The seed handed to SALib: derived from the study seed and never 0 (SALib 1.6's
+    Sobol analysis treats a seed of 0 as "no seed" and bootstraps unseeded)."""
+    return int(np.random.SeedSequence(int(seed)).generate_state(1, np.uint32)[0]) | 1
 
 
 def _first_order_rows(n_base: int, d: int) -> np.ndarray:
@@ -471,6 +487,7 @@ class SensitivityResult:
     linear: dict
     timing: dict
     provenance: dict = field(default_factory=dict)
+    outside_limits: dict = field(default_factory=dict)  #: {mode: design rows whose NC command leaves the joint limits}
 
     def to_dict(self) -> dict:
         su = self.setup
@@ -500,6 +517,7 @@ class SensitivityResult:
             ],
             "outputs": {o: {"label": OUTPUTS[o][0], "unit": OUTPUTS[o][1]} for o in su.outputs},
             "modes": self.indices,
+            "rows_outside_joint_limits": self.outside_limits,
             "timing_s": self.timing,
             "provenance": self.provenance,
         }
@@ -638,11 +656,12 @@ def run_sensitivity(
     if su.method == "sobol":
         from SALib.sample import sobol as sobol_sample
 
-        U = sobol_sample.sample(problem, su.samples, calc_second_order=su.second_order, scramble=True, seed=su.seed)
+        U = sobol_sample.sample(problem, su.samples, calc_second_order=su.second_order, scramble=True,
+                                seed=salib_seed(su.seed))
     else:
         from SALib.sample import morris as morris_sample
 
-        U = morris_sample.sample(problem, su.samples, num_levels=su.levels, seed=su.seed)
+        U = morris_sample.sample(problem, su.samples, num_levels=su.levels, seed=salib_seed(su.seed))
     X = np.column_stack([inp.ppf(U[:, j], bounded=su.method == "morris") for j, inp in enumerate(su.inputs)])
     t_sample = time.perf_counter() - t0
 
@@ -676,9 +695,9 @@ def run_sensitivity(
                 continue
             keys.append((m.name, o))
             if su.method == "sobol":
-                jobs.append((problem, y, su.second_order, su.bootstrap, su.confidence, su.seed, su.samples))
+                jobs.append((problem, y, su.second_order, su.bootstrap, su.confidence, salib_seed(su.seed), su.samples))
             else:
-                jobs.append((problem, U, y, su.bootstrap, su.confidence, su.levels, su.seed))
+                jobs.append((problem, U, y, su.bootstrap, su.confidence, su.levels, salib_seed(su.seed)))
     fn = _sobol_one if su.method == "sobol" else _morris_one
     bar = None
     if progress and jobs:
@@ -714,7 +733,7 @@ def run_sensitivity(
             indices[mode][o] = _morris_entry(su, y, r)
     t_analysis = time.perf_counter() - t2
     timing = {"sampling": round(t_sample, 4), "model": round(t_model, 4), "analysis": round(t_analysis, 4),
-              "total": round(time.perf_counter() - t0, 4), "analyses": n_jobs}
+              "total": round(time.perf_counter() - t0, 4), "analyses": len(jobs), "outputs": n_jobs}
     provenance = {
         "versions": {**package_versions(), "SALib": _salib_version()},
         "study_file": su.study.path,
@@ -722,6 +741,7 @@ def run_sensitivity(
         "rig_sha256": su.study.rig.sha256,
         "seed": su.seed,
         "seed_source": su.seed_source,
+        "salib_seed": salib_seed(su.seed),
         "sampler": ("SALib.sample.sobol.sample(scramble=True)" if su.method == "sobol"
                     else f"SALib.sample.morris.sample(num_levels={su.levels})"),
         "analyzer": f"SALib.analyze.{su.method}.analyze(num_resamples={su.bootstrap}, conf_level={su.confidence})",
@@ -730,7 +750,8 @@ def run_sensitivity(
         "started_utc": started.isoformat(timespec="seconds"),
         "wall_time_s": timing["total"],
     }
-    return SensitivityResult(su, indices, lin, timing, provenance)
+    outside = {m.name: int(Y[m.name].get("_outside_limits", 0)) for m in su.modes}
+    return SensitivityResult(su, indices, lin, timing, provenance, outside)
 
 
 def _salib_version():

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["Summary", "ModeStatistics", "describe", "decline_pct", "mode_statistics", "UPPER_KINDS"]
+__all__ = ["Summary", "ModeStatistics", "describe", "decline_pct", "mode_statistics", "upper_label", "UPPER_KINDS"]
 
 UPPER_KINDS = ("percentile", "normal")
 
@@ -116,6 +116,14 @@ def describe(x, *, confidence: float = 0.95, upper: str = "percentile") -> Summa
         max=float(x.max()),
         upper_95=up,
     )
+
+
+def upper_label(upper: str, confidence: float) -> str:
+    """What the "upper limit of the interval" (U95) is, in words: e.g. "97.5th percentile"."""
+    q = 0.5 + confidence / 2
+    if upper == "percentile":
+        return f"{100 * q:g}th percentile"
+    return f"mean + {float(stats.norm.ppf(q)):.2f}·SD"
 
 
 def decline_pct(reference: float, value: float) -> float:

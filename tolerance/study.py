@@ -162,6 +162,7 @@ class _Validation(Strict):
     deviation_max: float = Field(default=0.20, gt=0)
     decline_deviation_max_pts: float = Field(default=5.0, gt=0)
     qualified_rate_min: float = Field(default=0.95, gt=0, le=1)
+    qualified_pooled: bool = False  #: one qualified-rate verdict over all compensated groups
     equivalence_margin: float = Field(default=0.20, gt=0, lt=1)
     alpha: float = Field(default=0.05, gt=0, lt=0.5)
     confidence: float = Field(default=0.95, gt=0, lt=1)

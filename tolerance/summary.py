@@ -37,7 +37,9 @@ def results_table(result) -> str:
     def line(cells):
         return "  ".join(f"{c:{a}{w}}" for c, (_, a), w in zip(cells, head, widths, strict=True))
 
-    upper = "97.5th percentile" if s.upper == "percentile" else "mean + 1.96·SD"
+    from .statistics import upper_label
+
+    upper = upper_label(s.upper, s.confidence)
     out = [
         f"{s.title}",
         f"{s.samples:,} rotors, seed {s.seed}; gaps in mm ({s.options.gap} gap, {s.scenario.circle.n_points} points, "

@@ -158,6 +158,9 @@ def compare(measured: dict, sim: Simulation, spec, *, threshold: float, where: s
             entry[key + "_mm"] = e
         groups[g] = entry
     verdicts = _verdicts(groups, spec, ref, threshold)
+    if not verdicts:  # nothing was tested: that is no pass
+        verdicts.append(_v("none", "—", "—", float("nan"), float("nan"), False,
+                           "no criterion could be applied to these groups (e.g. only the reference group was measured)"))
     return {"groups": groups, "verdicts": verdicts, "passed": all(v["passed"] for v in verdicts)}
 
 
@@ -170,16 +173,16 @@ def _verdicts(groups: dict, spec, ref: str, threshold: float) -> list[dict]:
             for crit in spec.criteria:
                 if crit == "deviation":
                     r = v["deviation_rate"]
-                    out.append(_v(crit, g, key, r, spec.deviation_max, r <= spec.deviation_max,
+                    out.append(_v(crit, g, key, r, spec.deviation_max, r < spec.deviation_max,
                                   f"mean {sym}: measured {v['measured']['mean']:.4f} mm vs simulated "
                                   f"{v['simulated']['mean']:.4f} mm, deviation {100 * r:.1f} % "
-                                  f"(limit {100 * spec.deviation_max:g} %)"))
+                                  f"(must be < {100 * spec.deviation_max:g} %)"))
                 elif crit == "decline" and g != ref and "decline_deviation_pts" in v:
                     d = v["decline_deviation_pts"]
-                    out.append(_v(crit, g, key, d, spec.decline_deviation_max_pts, d <= spec.decline_deviation_max_pts,
+                    out.append(_v(crit, g, key, d, spec.decline_deviation_max_pts, d < spec.decline_deviation_max_pts,
                                   f"decline of mean {sym} vs {ref}: measured {v['decline_measured_pct']:.1f} %, "
                                   f"simulated {v['decline_simulated_pct']:.1f} %, difference {d:.1f} points "
-                                  f"(limit {spec.decline_deviation_max_pts:g})"))
+                                  f"(must be < {spec.decline_deviation_max_pts:g})"))
                 elif crit == "equivalence":
                     t = v["tests"]["equivalence"]
                     out.append(_v(crit, g, key, t["pvalue"], spec.alpha, t["pvalue"] < spec.alpha,
@@ -189,15 +192,36 @@ def _verdicts(groups: dict, spec, ref: str, threshold: float) -> list[dict]:
                     t = v["tests"][crit]
                     name = {"ks": "Kolmogorov–Smirnov", "anderson": "Anderson–Darling", "welch": "Welch t"}[crit]
                     out.append(_v(crit, g, key, t["pvalue"], spec.alpha, t["pvalue"] >= spec.alpha,
-                                  f"{name} test of {sym} against the simulation: p = {t['pvalue']:.3g} "
+                                  f"{name} test of {sym} against the simulation: p {_pv(t)} "
                                   f"(no evidence of a difference if ≥ {spec.alpha:g})"))
-        if "qualified" in spec.criteria and g != ref:
+        if "qualified" in spec.criteria and g != ref and not spec.qualified_pooled:
             q = e["qualified"]
             out.append(_v("qualified", g, "max_gap", q["rate"], spec.qualified_rate_min, q["rate"] >= spec.qualified_rate_min,
                           f"qualified (max(Δ) ≤ {threshold:g} mm): {q['count']}/{q['n']} = {100 * q['rate']:.1f} % "
                           f"(Clopper–Pearson {100 * q['ci'][0]:.1f}–{100 * q['ci'][1]:.1f} %; "
                           f"required ≥ {100 * spec.qualified_rate_min:g} %)"))
+    if "qualified" in spec.criteria and spec.qualified_pooled:
+        comp = [g for g in groups if g != ref]
+        if comp:
+            k = sum(groups[g]["qualified"]["count"] for g in comp)
+            n = sum(groups[g]["qualified"]["n"] for g in comp)
+            from statsmodels.stats.proportion import proportion_confint
+
+            lo, hi = proportion_confint(k, n, alpha=1 - spec.confidence, method="beta")
+            out.append(_v("qualified", "+".join(comp), "max_gap", k / n, spec.qualified_rate_min,
+                          k / n >= spec.qualified_rate_min,
+                          f"qualified (max(Δ) ≤ {threshold:g} mm), pooled over {', '.join(comp)}: {k}/{n} = "
+                          f"{100 * k / n:.1f} % (Clopper–Pearson {100 * lo:.1f}–{100 * hi:.1f} %; "
+                          f"required ≥ {100 * spec.qualified_rate_min:g} %)"))
     return out
+
+
+def _pv(t: dict) -> str:
+    """``= p``, or ``≤ p`` / ``≥ p`` for a p-value scipy capped."""
+    p = t["pvalue"]
+    if t.get("pvalue_capped"):
+        return f"{'≤' if p <= 0.001 else '≥'} {p:.3g} (capped)"
+    return f"= {p:.3g}"
 
 
 def _v(criterion, group, index, value, limit, passed, text) -> dict:
@@ -394,7 +418,7 @@ def write_validation(result: ValidationResult, out_dir, *, force: bool = False, 
                      what="the number of rotors and the seed of the simulation it compared with",
                      updates={"study.samples": sim.results["samples"], "study.seed": sim.results["seed"]})
         atomic_write_text(tmp / "validation_table.csv", result.table().to_csv(index=False, float_format="%.6g"))
-        atomic_write_text(tmp / "dockings.csv", result.measurements.dockings.to_csv(index=False, float_format="%.6g"))
+        atomic_write_text(tmp / "dockings.csv", result.measurements.dockings.to_csv(index=False, float_format="%.10g"))
         if result.simulation.run is not None:
             write_run(result.simulation.run, tmp / "simulation", shown_as=out / "simulation")
         if extra_files is not None:

@@ -44,6 +44,11 @@ def load_validation(path) -> dict:
         if f is not None:
             import pandas as pd
 
+            res = c / "results.json"
+            if res.is_file():  # only the very simulation the validation used
+                r = json.loads(res.read_text(encoding="utf-8"))
+                if (r.get("seed"), r.get("samples")) != (data["simulation"]["seed"], data["simulation"]["samples"]):
+                    continue
             s = pd.read_parquet(f) if f.suffix == ".parquet" else pd.read_csv(f)
             data["_sim_max"] = {g: s[f"{g}.max_gap_mm"].to_numpy() for g in data["groups"] if f"{g}.max_gap_mm" in s}
             break
@@ -54,7 +59,10 @@ def _p(t: dict | None, key: str) -> str:
     if not t or key not in t:
         return "—"
     p = t[key]["pvalue"]
-    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+    text = f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+    if t[key].get("pvalue_capped"):
+        text = ("≤" if p <= 0.001 else "≥") + text
+    return text
 
 
 def validation_context(val: dict, figures: list[dict]) -> dict:
