@@ -311,3 +311,10 @@ def test_bounded_normal_stays_in_band_for_large_k():
         x = Input("p", "p", "static", 0, "normal", 1.0, k, "mm").ppf(np.array([0, 1 / 3, 2 / 3, 1.0]), bounded=True)
         assert np.all(np.isfinite(x)) and x[0] == pytest.approx(-1.0) and x[-1] == pytest.approx(1.0)
         assert x[1] == pytest.approx(-x[2])
+
+
+def test_analysis_workers_do_not_change_numbers(sens_study):
+    su = _small(setup(sens_study, samples=16), ["link1.dalpha", "link5.dtheta", "link4.da"], outputs=("max_gap", "axial"))
+    a = run_sensitivity(su, workers=1).to_dict()["modes"]
+    b = run_sensitivity(su, workers=2).to_dict()["modes"]
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)

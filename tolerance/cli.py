@@ -84,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--samples", type=_positive_int, metavar="N",
                     help="Sobol base samples (a power of two) or Morris trajectories (overrides the study)")
     sp.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
-    sp.add_argument("--workers", type=_positive_int, default=1, metavar="W", help="processes for the SALib analyses")
+    sp.add_argument("--workers", type=_positive_int, default=None, metavar="W",
+                    help="processes for the SALib analyses (default: the machine's cores; numbers do not change)")
     sp.add_argument("--force", action="store_true", help="replace an existing output folder")
     sp.add_argument("--top", type=_positive_int, default=8, metavar="K", help="contributors printed per output (default 8)")
     sp.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
@@ -144,7 +145,10 @@ def _cmd_sensitivity(args) -> int:
     progress = args.progress
     if progress is None:
         progress = sys.stderr.isatty() and not args.quiet
-    result = run_sensitivity(su, workers=args.workers, progress=progress)
+    import os
+
+    workers = args.workers or max(1, min(os.cpu_count() or 1, len(su.modes) * len(su.outputs)))
+    result = run_sensitivity(su, workers=workers, progress=progress)
     result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
     errors: list[str] = []
     write_sensitivity(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
