@@ -163,3 +163,12 @@ def test_upper_limit_label_follows_the_confidence(tmp_path):
     assert main(["run", str(study), "-o", str(out), "--samples", "2000", "--no-report", "-q"]) == 0
     html = R.write_report(out, html=True, pdf=False)["html"].read_text()
     assert "95th percentile" in html and "97.5th" not in html and "90 % interval" in html
+
+
+def test_sensitivity_report_with_a_missing_index_fails_loudly(sens_dir):
+    from tolerance.sensitivity_report import check, load_sensitivity
+
+    sens = load_sensitivity(sens_dir)
+    sens["modes"]["none"]["max_gap"]["ranking"][0]["ST_conf"] = None
+    with pytest.raises(R.ReportError, match=r"modes\.none\.max_gap\..*\.ST_conf is missing"):
+        check(sens)

@@ -178,8 +178,10 @@ def _findings(sens: dict) -> list[str]:
                 continue
             key = "ST" if sens["method"] == "sobol" else "mu_star"
             rank = e["ranking"]
+            unit = f" {_OUT[out][2]}" if key == "mu_star" and _OUT[out][2] else ""
             top = ", ".join(
-                f"{labels[x['input']]} ({key} {x[key] * (_OUT[out][1] if key == 'mu_star' else 1):.3g})" for x in rank[:3])
+                f"{labels[x['input']]} ({'μ*' if key == 'mu_star' else key} "
+                f"{x[key] * (_OUT[out][1] if key == 'mu_star' else 1):.3g}{unit})" for x in rank[:3])
             text = f"{mode}, {label}: the largest contributors are {top}."
             if sens["method"] == "sobol":
                 null = [labels[x["input"]] for x in rank if x["ST"] is not None and x["ST"] - x["ST_conf"] <= 0.005]
@@ -282,3 +284,10 @@ def check(sens: dict) -> None:
                 continue
             if "ranking" not in e:
                 raise ReportError(f"report: value modes.{mode}.{out}.ranking is missing from the results")
+            keys = (("ST", "ST_conf", "S1", "S1_conf") if sens["method"] == "sobol" else
+                    ("mu_star", "mu_star_conf", "mu", "mu_low", "mu_high", "sigma", "sigma_low", "sigma_high"))
+            for x in e["ranking"]:
+                for k in keys:
+                    if x.get(k) is None:
+                        raise ReportError(f"report: value modes.{mode}.{out}.{x.get('input', '?')}.{k} is missing "
+                                          "from the results (got None)")
