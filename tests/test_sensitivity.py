@@ -254,6 +254,10 @@ def test_fixed_part_as_inputs_adds_six_pose_inputs(sens_study):
     X[1, [su.inputs.index(i) for i in pose]] = [i.std for i in pose]
     y = evaluate(replace(su, outputs=("max_gap",)), X)["none"]["max_gap"]
     assert y[1] == pytest.approx(y[0], abs=2e-3)
+    # a fixed part 2 m further along z needs Z = 2500 mm, beyond the slide's 0…1200 mm: counted, still docked
+    X[1, su.inputs.index(pose[2])] = 2000.0
+    res = evaluate(replace(su, outputs=("max_gap",)), X)
+    assert res["none"]["_outside_limits"] == 1 and res["II-2"]["_outside_limits"] == 1
 
 
 def test_morris_folder_report_renders(tmp_path):

@@ -207,6 +207,7 @@ def test_statistics_against_scipy_and_statsmodels_directly(study):
     assert t["anderson"]["pvalue"] == pytest.approx(ad.pvalue, rel=1e-12)
     p = ttost_ind(x, y, -0.2 * y.mean(), 0.2 * y.mean(), usevar="unequal")[0]
     assert t["equivalence"]["pvalue"] == pytest.approx(p, rel=1e-12)
+    assert res["groups"]["II-2"]["simulated_qualified_rate"] == pytest.approx(np.mean(y <= 0.08), rel=1e-12)
     q = res["groups"]["II-2"]["qualified"]
     k = int((x <= 0.08).sum())
     assert q["count"] == k

@@ -45,6 +45,35 @@ def _seed(text: str) -> int:
     return value
 
 
+def _output_options(parser, *, quiet_help: str, bars: str = "the progress bar") -> None:
+    """--force, --no-report, --progress/--no-progress and -q, as every command that writes a folder has them."""
+    parser.add_argument("--force", action="store_true", help="replace an existing output folder")
+    parser.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None, help=f"always show {bars}")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help=f"never show {bars}")
+    parser.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
+
+
+def _output_dir(args, name: str):
+    """The output folder (default runs/<name>-<UTC time>), refused early if it holds an earlier result."""
+    from .io import check_output_dir
+
+    out = args.output
+    if out is None:
+        out = Path("runs") / f"{name}-{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%SZ')}"
+    return check_output_dir(out, force=args.force)  # before any work is done
+
+
+def _progress(args) -> bool:
+    """Progress bars when asked, else only on an interactive terminal and not with -q."""
+    return args.progress if args.progress is not None else (sys.stderr.isatty() and not args.quiet)
+
+
+def _command_line() -> list[str] | None:
+    return ["tolerance", *sys.argv[1:]] if sys.argv else None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="tolerance",
@@ -60,17 +89,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", type=Path, metavar="DIR", help="results folder (default runs/<study>-<UTC time>)")
     r.add_argument("--samples", type=_samples, metavar="N", help="number of rotors (overrides the study)")
     r.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
-    r.add_argument("--force", action="store_true", help="replace an existing results folder")
     r.add_argument("--workers", type=_positive_int, default=1, metavar="W", help="worker processes (numbers do not change)")
     r.add_argument("--chunk-size", type=_positive_int, metavar="R", help="rotors per chunk (memory bound; numbers do not change)")
     r.add_argument("--threads", type=_positive_int, metavar="T",
                    help="numba threads (default: all cores; numbers do not change)")
     r.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto", help="computation engine (default auto)")
-    g = r.add_mutually_exclusive_group()
-    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
-    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
-    r.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
-    r.add_argument("-q", "--quiet", action="store_true", help="print only the results folder")
+    _output_options(r, quiet_help="print only the results folder")
     r.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser(
@@ -86,13 +110,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
     sp.add_argument("--workers", type=_positive_int, default=None, metavar="W",
                     help="processes for the SALib analyses (default: the machine's cores; numbers do not change)")
-    sp.add_argument("--force", action="store_true", help="replace an existing output folder")
     sp.add_argument("--top", type=_positive_int, default=8, metavar="K", help="contributors printed per output (default 8)")
-    sp.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
-    g = sp.add_mutually_exclusive_group()
-    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress bars")
-    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress bars")
-    sp.add_argument("-q", "--quiet", action="store_true", help="print only the output folder")
+    _output_options(sp, quiet_help="print only the output folder", bars="progress bars")
     sp.set_defaults(func=_cmd_sensitivity)
 
     vp = sub.add_parser(
@@ -107,13 +126,8 @@ def _parser() -> argparse.ArgumentParser:
     vp.add_argument("-o", "--output", type=Path, metavar="DIR", help="output folder (default runs/<study>-validation-<UTC time>)")
     vp.add_argument("--samples", type=_samples, metavar="N", help="rotors of a simulation run now (overrides the study)")
     vp.add_argument("--seed", type=_seed, metavar="S", help="seed of a simulation run now (overrides the study)")
-    vp.add_argument("--force", action="store_true", help="replace an existing output folder")
     vp.add_argument("--check", action="store_true", help="exit with status 3 if any criterion fails")
-    vp.add_argument("--no-report", dest="report", action="store_false", help="do not write report.pdf")
-    g = vp.add_mutually_exclusive_group()
-    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
-    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show the progress bar")
-    vp.add_argument("-q", "--quiet", action="store_true", help="print only the output folder and the verdict")
+    _output_options(vp, quiet_help="print only the output folder and the verdict")
     vp.set_defaults(func=_cmd_validate)
 
     rp = sub.add_parser(
@@ -133,23 +147,15 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .io import check_output_dir
+    import os
+
     from .sensitivity import run_sensitivity, setup, write_sensitivity
 
     su = setup(args.study, method=args.method, samples=args.samples, seed=args.seed)  # validate first
-    out = args.output
-    if out is None:
-        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-        out = Path("runs") / f"{su.study.name}-{su.method}-{stamp}"
-    check_output_dir(out, force=args.force)
-    progress = args.progress
-    if progress is None:
-        progress = sys.stderr.isatty() and not args.quiet
-    import os
-
+    out = _output_dir(args, f"{su.study.name}-{su.method}")
     workers = args.workers or max(1, min(os.cpu_count() or 1, len(su.modes) * len(su.outputs)))
-    result = run_sensitivity(su, workers=workers, progress=progress)
-    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+    result = run_sensitivity(su, workers=workers, progress=_progress(args))
+    result.provenance["command"] = _command_line()
     errors: list[str] = []
     write_sensitivity(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     print(out if args.quiet else result.summary(top=args.top))
@@ -179,24 +185,16 @@ def _report_failed(out, errors) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .io import check_output_dir
     from .study import load_study
     from .validation import run_validation, write_validation
 
     study = load_study(args.study)
     if not args.measurements.is_file():
         raise ToleranceError(f"{args.measurements}: measurement file not found")
-    out = args.output
-    if out is None:
-        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-        out = Path("runs") / f"{study.name}-validation-{stamp}"
-    check_output_dir(out, force=args.force)
-    progress = args.progress
-    if progress is None:
-        progress = sys.stderr.isatty() and not args.quiet
+    out = _output_dir(args, f"{study.name}-validation")
     result = run_validation(study, args.measurements, simulation=args.simulation, samples=args.samples,
-                            seed=args.seed, progress=progress)
-    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+                            seed=args.seed, progress=_progress(args))
+    result.provenance["command"] = _command_line()
     errors: list[str] = []
     write_validation(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     if args.quiet:
@@ -225,24 +223,17 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .io import check_output_dir, write_run
+    from .io import write_run
     from .run import run_study
     from .study import load_study
 
     study = load_study(args.study)
-    out = args.output
-    if out is None:
-        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-        out = Path("runs") / f"{study.name}-{stamp}"
-    check_output_dir(out, force=args.force)  # before any work is done
-    progress = args.progress
-    if progress is None:
-        progress = sys.stderr.isatty() and not args.quiet
+    out = _output_dir(args, study.name)
     result = run_study(
         study, samples=args.samples, seed=args.seed, chunk_size=args.chunk_size,
-        workers=args.workers, engine=args.engine, progress=progress, threads=args.threads,
+        workers=args.workers, engine=args.engine, progress=_progress(args), threads=args.threads,
     )
-    result.provenance["command"] = ["tolerance", *sys.argv[1:]] if sys.argv else None
+    result.provenance["command"] = _command_line()
     errors: list[str] = []
     write_run(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     if errors:

@@ -190,10 +190,11 @@ def decline_rates(results: dict):
 
 # --------------------------------------------------------------------------- sensitivity
 
-_OUT_LABEL = {
-    "max_gap": "max(Δ)", "std_gap": "σ(Δ)", "pass": "pass indicator",
-    "axial": "axial pose error dz", "tilt_x": "tilt about x", "tilt_y": "tilt about y",
-}
+
+def _out_label(out: str) -> str:
+    from .sensitivity import output_label
+
+    return output_label(out)
 
 
 def _panels(n: int, height_per_row: float = 62.0):
@@ -231,7 +232,7 @@ def sobol_bars(mode: str, entries: dict, labels: dict, top: int = 10):
         lo = max(-0.25, min(-0.05, float(np.nanmin(np.r_[s1 - s1c, 0.0]))))
         hi = min(1.25, max(1.05, float(np.nanmax(np.r_[st + stc, 0.0]))))
         ax.set_xlim(lo, hi)  # intervals beyond [−0.25, 1.25] are cut at the frame
-        ax.set_title(f"{mode}: {_OUT_LABEL.get(out, out)}", fontsize=7.5)
+        ax.set_title(f"{mode}: {_out_label(out)}", fontsize=7.5)
         ax.set_xlabel("Sobol index", fontsize=7)
         _style(ax, numeric_y=False)
         ax.grid(False, axis="y")
@@ -261,7 +262,7 @@ def morris_plot(mode: str, entries: dict, labels: dict, units: dict, annotate: i
         u = f" ({unit})" if unit else ""
         ax.set_xlabel(f"μ*{u}", fontsize=7)
         ax.set_ylabel(f"σ{u}", fontsize=7)
-        ax.set_title(f"{mode}: {_OUT_LABEL.get(out, out)}", fontsize=7.5)
+        ax.set_title(f"{mode}: {_out_label(out)}", fontsize=7.5)
         _style(ax)
     return fig
 
@@ -283,7 +284,7 @@ def convergence(mode: str, out: str, entry: dict, labels: dict, top: int = 5):
     ax.set_xscale("log", base=2)
     ax.set_xticks(ns, [str(n) for n in ns])
     ax.set_xlabel("base samples N", fontsize=7.5)
-    ax.set_ylabel(f"total index ST of {_OUT_LABEL.get(out, out)}", fontsize=7.5)
+    ax.set_ylabel(f"total index ST of {_out_label(out)}", fontsize=7.5)
     ax.set_title(f"{mode}: convergence", fontsize=7.5)
     _style(ax, numeric_x=False)
     ax.legend(fontsize=6.5, frameon=False, loc="center left", bbox_to_anchor=(1.01, 0.5))

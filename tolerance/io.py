@@ -35,6 +35,8 @@ RESULTS = "results.json"
 PROVENANCE = "provenance.json"
 STUDY = "study.toml"
 RIG = "rig.toml"
+SENSITIVITY_JSON = "sensitivity.json"
+VALIDATION_JSON = "validation.json"
 
 
 def check_output_dir(path, *, force: bool = False) -> Path:

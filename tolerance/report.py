@@ -123,9 +123,10 @@ class RunFolder:
         return {m: self.samples[f"{m}.{index}"].to_numpy() for m in self.results["modes"]}
 
 
-def _read_json(path: Path) -> dict:
+def read_json(path: Path, command: str = "tolerance run") -> dict:
+    """A result file of ``command``; a missing or broken file is a DataFileError."""
     if not path.is_file():
-        raise DataFileError(f"{path}: not found; is {path.parent} a results folder of 'tolerance run'?")
+        raise DataFileError(f"{path}: not found; is {path.parent} a results folder of '{command}'?")
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -139,13 +140,13 @@ def load_run(run_dir) -> RunFolder:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise DataFileError(f"{run_dir}: no such results folder")
-    results = _read_json(run_dir / RESULTS)
+    results = read_json(run_dir / RESULTS)
     for key in ("schema_version", "modes", "samples", "seed", "threshold_mm"):
         if key not in results:
             raise DataFileError(f"{run_dir / RESULTS}: field {key!r} missing; not a results file of tolerance")
     if results["schema_version"] != 1:
         raise DataFileError(f"{run_dir / RESULTS}: schema_version {results['schema_version']!r} is not supported (1)")
-    provenance = _read_json(run_dir / PROVENANCE)
+    provenance = read_json(run_dir / PROVENANCE)
     if not (run_dir / STUDY).is_file():
         raise DataFileError(f"{run_dir / STUDY}: not found; the report needs the run's resolved study")
     study = load_study(run_dir / STUDY)
@@ -445,29 +446,36 @@ def _scenario_tables(study, results: dict) -> list[dict]:
     return [_kv("Docking task, model and compensation", [(r["key"], r["value"]) for r in rows])]
 
 
+def _provenance_rows(p: dict, rows: list[tuple], path: Path, api: str, wall: str | None = None) -> list[dict]:
+    """Provenance table: the kind-specific ``rows`` ``(key, value, monospace)`` first,
+    then what every result folder records (start, wall time, versions, command, folder)."""
+    rows = [("Study file", p.get("study_file") or "—", True),
+            ("Study file SHA-256", p.get("study_sha256") or "—", True), *rows]
+    rows += [
+        ("Run started (UTC)", p.get("started_utc", "—"), False),
+        ("Wall time", wall or (f"{p['wall_time_s']:.1f} s" if "wall_time_s" in p else "—"), False),
+        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items() if v), False),
+        ("Command", " ".join(p["command"]) if p.get("command") else f"Python API ({api})", True),
+        ("Results folder", str(path), True),
+    ]
+    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
+
+
 def _provenance(run: RunFolder) -> list[dict]:
     p = run.provenance
-    versions = p.get("versions", {})
     rng = p.get("rng", {})
-    rows = [
-        ("Study file", p.get("study_file") or "—", True),
-        ("Study file SHA-256", p.get("study_sha256") or "—", True),
+    wall = (f"{p['wall_time_s']:.2f} s (simulation {p.get('simulation_time_s', float('nan')):.2f} s)"
+            if "wall_time_s" in p else "—")
+    return _provenance_rows(p, [
         ("Rig file", p.get("rig_file") or "—", True),
         ("Rig file SHA-256", p.get("rig_sha256") or "—", True),
         ("Seed", f"{p.get('seed', run.results['seed'])} ({p.get('seed_source', '?')})", False),
         ("Rotors", f"{run.results['samples']:,}", False),
         ("Random numbers", f"{rng.get('bit_generator', '?')}, {rng.get('seeding', '?')}, "
                            f"{rng.get('block_rotors', '?')} rotors per block", False),
-        ("Run started (UTC)", p.get("started_utc", "—"), False),
-        ("Wall time", f"{p['wall_time_s']:.2f} s (simulation {p.get('simulation_time_s', float('nan')):.2f} s)"
-         if "wall_time_s" in p else "—", False),
         ("Engine", f"{p.get('engine', '?')}, chunk {p.get('chunk_size', '?')} rotors, {p.get('workers', '?')} worker(s)", False),
-        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in versions.items() if v), False),
         ("Platform", p.get("platform", "—"), False),
-        ("Command", " ".join(p["command"]) if p.get("command") else "Python API (run_study)", True),
-        ("Results folder", str(run.path), True),
-    ]
-    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
+    ], run.path, "run_study", wall)
 
 
 _STAT_FIELDS = ("mean", "std", "skewness", "excess_kurtosis", "upper_95")
@@ -636,22 +644,18 @@ def render_html(
     return render_template(TEMPLATE, context), [(name, svg) for name, _, _, svg in figs]
 
 
-def _sensitivity_provenance(sens: dict, path: Path) -> list[dict]:
-    p = sens.get("provenance", {})
-    rows = [
-        ("Study file", p.get("study_file") or "—", True),
-        ("Study file SHA-256", p.get("study_sha256") or "—", True),
-        ("Rig file SHA-256", p.get("rig_sha256") or "—", True),
-        ("Seed", f"{p.get('seed', sens['seed'])} ({p.get('seed_source', '?')})", False),
-        ("Sampler", p.get("sampler", "—"), True),
-        ("Analyzer", p.get("analyzer", "—"), True),
-        ("Run started (UTC)", p.get("started_utc", "—"), False),
-        ("Wall time", f"{p['wall_time_s']:.1f} s" if "wall_time_s" in p else "—", False),
-        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items() if v), False),
-        ("Command", " ".join(p["command"]) if p.get("command") else "Python API (run_sensitivity)", True),
-        ("Results folder", str(path), True),
-    ]
-    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
+def _standalone(template: str, data: dict, figs: list, key: str, make_context, provenance: list[dict],
+                figure_dir: str, report_date: str | None):
+    """HTML of a stand-alone (sensitivity or validation) report and its figures."""
+    ctx = {
+        "title": data["study"].get("title") or data["study"]["name"],
+        "report_date": report_date or _dt.date.today().isoformat(),
+        "tool_version": __version__,
+        "study": {"name": data["study"]["name"], "description": data["study"].get("description", "")},
+        key: make_context(data, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in figs]),
+        "provenance": provenance,
+    }
+    return render_template(template, ctx), [(n, svg) for n, _, _, svg in figs]
 
 
 def render_sensitivity_html(sens: dict, path: Path, figure_dir: str = FIGURES, report_date: str | None = None):
@@ -659,49 +663,30 @@ def render_sensitivity_html(sens: dict, path: Path, figure_dir: str = FIGURES, r
     from .sensitivity_report import check, sensitivity_context, sensitivity_figures
 
     check(sens)
-    figs = sensitivity_figures(sens)
-    ctx = {
-        "title": sens["study"].get("title") or sens["study"]["name"],
-        "report_date": report_date or _dt.date.today().isoformat(),
-        "tool_version": __version__,
-        "study": {"name": sens["study"]["name"], "description": sens["study"].get("description", "")},
-        "sens": sensitivity_context(sens, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in figs]),
-        "provenance": _sensitivity_provenance(sens, path),
-    }
-    return render_template("sensitivity.html.j2", ctx), [(n, svg) for n, _, _, svg in figs]
+    p = sens.get("provenance", {})
+    prov = _provenance_rows(p, [
+        ("Rig file SHA-256", p.get("rig_sha256") or "—", True),
+        ("Seed", f"{p.get('seed', sens['seed'])} ({p.get('seed_source', '?')})", False),
+        ("Sampler", p.get("sampler", "—"), True),
+        ("Analyzer", p.get("analyzer", "—"), True),
+    ], path, "run_sensitivity")
+    return _standalone("sensitivity.html.j2", sens, sensitivity_figures(sens), "sens", sensitivity_context, prov,
+                       figure_dir, report_date)
 
 
-def _validation_provenance(val: dict, path: Path) -> list[dict]:
+def render_validation_html(val: dict, path: Path, figure_dir: str = FIGURES, report_date: str | None = None):
+    """HTML of a stand-alone validation report and its figures."""
+    from .validation_report import validation_context, validation_figures
+
     p = val.get("provenance", {})
-    rows = [
-        ("Study file", p.get("study_file") or "—", True),
-        ("Study file SHA-256", p.get("study_sha256") or "—", True),
+    prov = _provenance_rows(p, [
         ("Measurement file", p.get("measurements_file") or "—", True),
         ("Measurement file SHA-256", p.get("measurements_sha256") or "—", True),
         ("Simulation", f"{p.get('simulation', '?')} ({p.get('simulation_samples', '?'):,} rotors, seed "
                        f"{p.get('simulation_seed', '?')})" if isinstance(p.get("simulation_samples"), int) else "—", True),
-        ("Run started (UTC)", p.get("started_utc", "—"), False),
-        ("Wall time", f"{p['wall_time_s']:.1f} s" if "wall_time_s" in p else "—", False),
-        ("Package and libraries", ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items() if v), False),
-        ("Command", " ".join(p["command"]) if p.get("command") else "Python API (run_validation)", True),
-        ("Results folder", str(path), True),
-    ]
-    return [{"key": k, "value": v, "mono": mono} for k, v, mono in rows]
-
-
-def render_validation_html(val: dict, path: Path, figure_dir: str = FIGURES, report_date: str | None = None):
-    from .validation_report import validation_context, validation_figures
-
-    figs = validation_figures(val)
-    ctx = {
-        "title": val["study"].get("title") or val["study"]["name"],
-        "report_date": report_date or _dt.date.today().isoformat(),
-        "tool_version": __version__,
-        "study": {"name": val["study"]["name"]},
-        "val": validation_context(val, [{"src": f"{figure_dir}/{n}", "title": t, "caption": c} for n, t, c, _ in figs]),
-        "provenance": _validation_provenance(val, path),
-    }
-    return render_template("validation.html.j2", ctx), [(n, svg) for n, _, _, svg in figs]
+    ], path, "run_validation")
+    return _standalone("validation.html.j2", val, validation_figures(val), "val", validation_context, prov,
+                       figure_dir, report_date)
 
 
 def write_report(
@@ -719,8 +704,9 @@ def write_report(
     touched. ``shown_as`` is the folder name the report prints (for a folder still
     being assembled under a temporary name).
     """
-    from .sensitivity_report import SENSITIVITY_JSON, load_sensitivity
-    from .validation_report import VALIDATION_JSON, load_validation
+    from .io import SENSITIVITY_JSON, VALIDATION_JSON
+    from .sensitivity_report import load_sensitivity
+    from .validation_report import load_validation
 
     t0 = time.perf_counter()
     run_dir = Path(run_dir)

@@ -58,6 +58,11 @@ OUTPUTS = {
     "tilt_x": ("tilt about x", "rad", "µrad", 1e6),
     "tilt_y": ("tilt about y", "rad", "µrad", 1e6),
 }
+def output_label(key: str) -> str:
+    """Short label of an output for tables and figure titles (``pass indicator``, ``max(Δ)`` …)."""
+    return "pass indicator" if key == "pass" else OUTPUTS[key][0]
+
+
 #: Outputs that are smooth in the inputs; the linear (RSS) contribution applies to them.
 LINEAR_OUTPUTS = ("axial", "tilt_x", "tilt_y")
 _FIXED_PART = ("x", "y", "z", "alpha", "beta", "gamma")
@@ -765,13 +770,17 @@ def _salib_version():
 
 # --------------------------------------------------------------------------- writing
 
-SENSITIVITY_JSON = "sensitivity.json"
-
-
 def write_sensitivity(result: SensitivityResult, out_dir, *, force: bool = False, extra_files=None) -> Path:
     """Write a sensitivity folder atomically: ``sensitivity.json``, the ranked CSV
     table, the resolved study and rig copy, ``provenance.json`` (and ``extra_files``)."""
-    from .io import PROVENANCE, atomic_write_text, write_folder, write_inputs, write_json
+    from .io import (
+        PROVENANCE,
+        SENSITIVITY_JSON,
+        atomic_write_text,
+        write_folder,
+        write_inputs,
+        write_json,
+    )
 
     out = Path(out_dir)
     su = result.setup

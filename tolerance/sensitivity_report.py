@@ -7,33 +7,24 @@ accuracy report, every value reaches the template formatted, with its unit.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .errors import DataFileError
-from .report import ReportError, _kv, _need
+from .io import SENSITIVITY_JSON
+from .report import ReportError, _kv, _need, read_json
+from .sensitivity import OUTPUTS, output_label
 
-__all__ = ["load_sensitivity", "sensitivity_context", "sensitivity_figures", "SENSITIVITY_JSON"]
+__all__ = ["load_sensitivity", "sensitivity_context", "sensitivity_figures"]
 
-SENSITIVITY_JSON = "sensitivity.json"
-
-_OUT = {
-    "max_gap": ("max(Δ)", 1.0, "mm"), "std_gap": ("σ(Δ)", 1.0, "mm"), "pass": ("pass indicator", 1.0, ""),
-    "axial": ("axial pose error dz", 1e3, "µm"), "tilt_x": ("tilt about x", 1e6, "µrad"),
-    "tilt_y": ("tilt about y", 1e6, "µrad"),
-}
+#: output → (short label, display factor, display unit), from :data:`tolerance.sensitivity.OUTPUTS`
+_OUT = {k: (output_label(k), factor, unit) for k, (_, _, unit, factor) in OUTPUTS.items()}
 
 
 def load_sensitivity(path) -> dict:
     """Read ``sensitivity.json`` of a sensitivity folder (or the file itself)."""
     path = Path(path)
     file = path / SENSITIVITY_JSON if path.is_dir() else path
-    if not file.is_file():
-        raise DataFileError(f"{file}: not found; is {path} a folder of 'tolerance sensitivity'?")
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"{file}: not valid JSON ({exc})") from None
+    data = read_json(file, "tolerance sensitivity")
     for key in ("schema_version", "kind", "method", "modes", "inputs"):
         if key not in data:
             raise DataFileError(f"{file}: field {key!r} missing; not a sensitivity result of tolerance")

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DataFileError, StudyFileError, ToleranceError
+from .io import VALIDATION_JSON
 from .measurements import Measurements, load_measurements
 from .statistics import decline_pct, describe
 from .study import Study, load_study
@@ -34,7 +35,6 @@ from .study import Study, load_study
 __all__ = ["Simulation", "load_simulation", "simulate", "compare", "ValidationResult", "run_validation",
            "write_validation", "VALIDATION_JSON"]
 
-VALIDATION_JSON = "validation.json"
 _INDEX = {"max_gap": ("max_gap_mm", "max", "max(Δ)"), "std_gap": ("std_gap_mm", "std", "σ(Δ)")}
 _NEEDS_SAMPLES = ("ks", "anderson", "welch", "equivalence")
 

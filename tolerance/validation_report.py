@@ -6,11 +6,10 @@ import json
 from pathlib import Path
 
 from .errors import DataFileError
-from .report import _kv
+from .io import VALIDATION_JSON
+from .report import _kv, read_json
 
-__all__ = ["load_validation", "validation_context", "validation_figures", "VALIDATION_JSON"]
-
-VALIDATION_JSON = "validation.json"
+__all__ = ["load_validation", "validation_context", "validation_figures"]
 _CRIT = {"deviation": "deviation rate of the mean", "decline": "decline-rate deviation", "qualified": "qualified rate",
          "equivalence": "TOST equivalence of the means", "ks": "Kolmogorov–Smirnov", "anderson": "Anderson–Darling",
          "welch": "Welch t-test"}
@@ -20,12 +19,7 @@ def load_validation(path) -> dict:
     """Read ``validation.json`` (and ``dockings.csv``) of a validation folder."""
     path = Path(path)
     file = path / VALIDATION_JSON if path.is_dir() else path
-    if not file.is_file():
-        raise DataFileError(f"{file}: not found; is {path} a folder of 'tolerance validate'?")
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"{file}: not valid JSON ({exc})") from None
+    data = read_json(file, "tolerance validate")
     if data.get("kind") != "validation" or data.get("schema_version") != 1:
         raise DataFileError(f"{file}: not a version-1 validation result of tolerance")
     folder = file.parent
