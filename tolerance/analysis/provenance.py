@@ -6,6 +6,7 @@ import datetime as _dt
 import functools
 import platform
 import secrets
+import sys
 import time
 from importlib import metadata
 
@@ -16,6 +17,10 @@ LIBRARIES = ("numpy", "scipy", "pandas", "statsmodels", "pydantic", "numba", "py
 
 
 def _version(dist: str) -> str | None:
+    module = sys.modules.get(dist)  # an imported library says its version (reading metadata costs ms each)
+    version = getattr(module, "__version__", None)
+    if isinstance(version, str):
+        return version
     try:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:

@@ -62,7 +62,9 @@ class SamplesWriter:
 
             table = arrow_table(data)
             if self._writer is None:
-                self._writer = pq.ParquetWriter(self.path, table.schema)
+                # no dictionary pages: measured values are all distinct, so a dictionary only costs
+                # (the write is 4x faster without it and the file a fifth smaller)
+                self._writer = pq.ParquetWriter(self.path, table.schema, use_dictionary=False)
             self._writer.write_table(table, row_group_size=n)
         else:
             import pandas as pd

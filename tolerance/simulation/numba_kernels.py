@@ -77,8 +77,9 @@ def matmul_uses_fma() -> bool:
     global _FMA_PROBE
     if _FMA_PROBE is None:
         rng = np.random.default_rng(20220601)
-        A = rng.standard_normal((24, 4, 4)) * [1.0, 1.0, 1.0, 1000.0]
-        B = rng.standard_normal((24, 4, 4)) * [1.0, 1.0, 1.0, 1000.0]
+        # 4 products, 64 three-term chains: fused and plain sums differ on a good share of them
+        A = rng.standard_normal((4, 4, 4)) * [1.0, 1.0, 1.0, 1000.0]
+        B = rng.standard_normal((4, 4, 4)) * [1.0, 1.0, 1.0, 1000.0]
         C = A @ B
         fused = plain = 0
         for n in range(A.shape[0]):
