@@ -119,7 +119,8 @@ def test_block_statistics_against_direct_computation():
 
 def test_synthetic_run_stops_at_the_first_block_where_every_2s_is_within_delta():
     plan = _plan(n_dig=2)
-    per_rotor, rec = run_adaptive(_normal_blocks(), plan, ["a"])
+    per_rotor, rec, simulated = run_adaptive(_normal_blocks(), plan, ["a"])
+    assert simulated == rec.blocks
     assert not rec.capped and rec.stopped_by == "tolerances" and rec.limiting == ["numerical_tolerance"]
     assert rec.samples == rec.blocks * plan.block_rotors == len(per_rotor["a"]["max_gap"])
     # independently: the first h ≥ 2 at which 2·s ≤ δ for all eight quantities
@@ -146,11 +147,35 @@ def test_synthetic_run_stops_at_the_first_block_where_every_2s_is_within_delta()
 def test_cap_stops_a_synthetic_run_and_says_so():
     plan = _plan(n_dig=3, blocks=3)
     seen = []
-    _, rec = run_adaptive(_normal_blocks(), plan, ["a"], on_block=seen.append)
+    _, rec, _ = run_adaptive(_normal_blocks(), plan, ["a"], on_block=seen.append)
     assert rec.capped and rec.stopped_by == "max_samples" and rec.limiting is None
     assert rec.blocks == 3 and [c.block for c in seen] == [1, 2, 3] and seen[0].worst_ratio is None
     assert rec.worst["ratio"] > 1 and not all(rec.modes["a"][k]["met"] for k in ("max_gap_mm", "std_gap_mm"))
     assert rec.to_dict()["capped"] is True
+
+
+@pytest.mark.parametrize("ahead", [2, 3, 5])
+def test_blocks_asked_for_ahead_change_nothing_but_the_surplus(ahead):
+    """Asking for several adaptive blocks at once (one per worker) stops at the same block with the
+    same record and rotors; at most ahead − 1 surplus blocks are simulated and dropped."""
+    plan = _plan(n_dig=2)
+    one, rec1, _ = run_adaptive(_normal_blocks(), plan, ["a"])
+    calls = []
+    sim = _normal_blocks()
+
+    def counted(first, last):
+        calls.append((first, last))
+        return sim(first, last)
+
+    seen = []
+    many, rec, simulated = run_adaptive(counted, plan, ["a"], ahead=ahead, on_block=seen.append)
+    assert rec.to_dict() == rec1.to_dict()
+    for k in one["a"]:
+        np.testing.assert_array_equal(many["a"][k], one["a"][k])
+    assert [c.block for c in seen] == list(range(1, rec.blocks + 1))
+    assert rec.blocks <= simulated < rec.blocks + ahead and simulated == -(-rec.blocks // ahead) * ahead
+    step = plan.blocks_per_step
+    assert calls == [(i * step, (i + ahead) * step) for i in range(0, simulated, ahead)]
 
 
 # --------------------------------------------------------------------------- the docking study
@@ -190,6 +215,23 @@ def test_adaptive_result_is_bit_identical_to_a_fixed_run_of_h_m_rotors(tmp_path)
     for mode, st in auto.statistics.items():
         assert rec.modes[mode]["max_gap_mm"]["u"] == pytest.approx(st.max_gap.std, rel=1e-12)
         assert rec.modes[mode]["max_gap_mm"]["delta"] == numerical_tolerance(st.max_gap.std, 1)
+
+
+def test_adaptive_run_on_two_workers_is_bit_identical_and_records_the_lookahead(tmp_path):
+    """Two worker processes simulate two adaptive blocks at a time: the same rotors, statistics and
+    record as one process; the surplus block is recorded, not used."""
+    study = load_study(_study(tmp_path, significant_digits=1))
+    one = run_study(study, keep_samples=True)
+    two = run_study(study, keep_samples=True, workers=2)
+    assert one.to_dict()["adaptive"] == two.to_dict()["adaptive"]
+    assert json.dumps(one.to_dict()["modes"]) == json.dumps(two.to_dict()["modes"])
+    for mode, v in one.per_rotor.items():
+        for key, x in v.items():
+            np.testing.assert_array_equal(two.per_rotor[mode][key], x)
+    assert one.provenance["adaptive_lookahead"] == {"ahead": 1, "blocks_simulated": one.adaptive.blocks}
+    look = two.provenance["adaptive_lookahead"]
+    assert look["ahead"] == 2 and look["blocks_simulated"] == -(-one.adaptive.blocks // 2) * 2
+    assert two.provenance["chunk_size"] == one.adaptive.block_rotors
 
 
 def test_qualified_half_width_rule_keeps_the_run_going(tmp_path):

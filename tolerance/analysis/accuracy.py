@@ -245,6 +245,7 @@ def run_study(
 
     clock = Clock()
     record = None
+    lookahead = None
     with open_backend(workers=workers, cluster=cluster, client=client) as backend:  # reached before any work
         used_threads = backend.kernel_threads(used_engine, threads)
         backend_info = backend.describe()
@@ -262,8 +263,12 @@ def run_study(
             second = {"regenerated": run.regenerates, "time_s": round(clock.elapsed() - t_start - t_sim, 4),
                       "kept_values": kept_values}
         else:
-            # an adaptive block (3 random blocks) is one chunk, so one job: worker processes and a
-            # cluster do not speed it up (splitting it was measured slower: a pool or a scatter per block)
+            # a pool or a cluster simulates as many adaptive blocks at once as it has workers, one job
+            # each; the rule is checked block by block, in order, so the numbers do not depend on it
+            ahead = backend.workers if backend.workers > 1 else 1
+            if ahead > 1:
+                chunk = plan.block_rotors
+
             def simulate(first: int, last: int) -> dict:  # random blocks [first, last) of the longest run
                 return monte_carlo(
                     study.rig, study.scenario, study.modes, study.compensation, study.options,
@@ -271,7 +276,8 @@ def run_study(
                     engine=engine, threads=used_threads, progress=progress, backend=backend, blocks=(first, last),
                 )
 
-            per_rotor, record = run_adaptive(simulate, plan, [m.name for m in study.modes], on_block=on_block)
+            per_rotor, record, simulated = run_adaptive(simulate, plan, [m.name for m in study.modes],
+                                                        on_block=on_block, ahead=ahead)
             study = study.with_overrides(samples=record.samples)
             t_sim = clock.elapsed() - t_start
             res = {m: (v["max_gap"], v["std_gap"], v["in_limits"]) for m, v in per_rotor.items()}
@@ -281,6 +287,7 @@ def run_study(
                 study)
             second = {"regenerated": False, "time_s": round(clock.elapsed() - t_start - t_sim, 4),
                       "kept_values": kept_values}  # the rotors are in memory: the second pass reads them
+            lookahead = {"ahead": ahead, "blocks_simulated": simulated}  # surplus blocks: simulated, not used
             if keep and on_chunk is not None:  # the samples file of an adaptive run, in one piece
                 on_chunk(0, res)
             if not keep or on_chunk is not None:  # handed to on_chunk: not kept (written once, not twice)
@@ -297,9 +304,10 @@ def run_study(
              "draw_order": draw_order(study.rig.drives.sources)},
         engine=used_engine,
         chunk_size=chunk,
-        workers=workers,
+        workers=backend_info["workers"],
         threads=used_threads,
         backend=backend_info,
+        **({} if lookahead is None else {"adaptive_lookahead": lookahead}),
         simulation_time_s=round(t_sim, 4),
         second_pass=second,
     )

@@ -348,23 +348,37 @@ class AdaptiveRecord:
 
 
 def run_adaptive(simulate: Callable[[int, int], dict], plan: AdaptivePlan, modes: Sequence[str], *,
-                 on_block: Callable[[BlockCheck], None] | None = None) -> tuple[dict, AdaptiveRecord]:
+                 on_block: Callable[[BlockCheck], None] | None = None,
+                 ahead: int = 1) -> tuple[dict, AdaptiveRecord, int]:
     """Simulate adaptive blocks until the rule holds or the cap is reached.
 
     ``simulate(first, last)`` returns the per-rotor outputs of random blocks ``[first, last)``
-    (``{mode: {"max_gap", "std_gap", "in_limits"}}``). Returns the outputs of all h·M rotors,
-    in rotor order, and the :class:`AdaptiveRecord`; ``on_block(check)`` follows each block.
+    (``{mode: {"max_gap", "std_gap", "in_limits"}}``). ``ahead`` adaptive blocks are asked
+    for at once (so that the workers of a pool or cluster simulate them side by side); the
+    rule is still checked block by block, in order, and the blocks after the one that meets
+    it are dropped, so the result does not depend on ``ahead``. Returns the outputs of all
+    h·M rotors, in rotor order, the :class:`AdaptiveRecord` and the number of adaptive blocks
+    simulated (≥ h; the surplus is at most ``ahead − 1``). ``on_block(check)`` follows each block.
     """
+    if int(ahead) < 1:
+        raise ValueError(f"ahead must be ≥ 1; got {ahead}")
     state = Stabilisation(plan, modes)
     parts = []
-    step = plan.blocks_per_step
-    for h in range(plan.max_blocks):
-        block = simulate(h * step, (h + 1) * step)
-        parts.append(block)
-        check = state.add(block)
-        if on_block is not None:
-            on_block(check)
-        if check.stable:
-            break
+    step, M = plan.blocks_per_step, plan.block_rotors
+    simulated = 0
+    stable = False
+    while not stable and simulated < plan.max_blocks:
+        n = min(int(ahead), plan.max_blocks - simulated)
+        batch = simulate(simulated * step, (simulated + n) * step)
+        for j in range(n):
+            block = {m: {k: v[j * M:(j + 1) * M] for k, v in batch[m].items()} for m in batch}
+            parts.append(block)
+            check = state.add(block)
+            if on_block is not None:
+                on_block(check)
+            if check.stable:
+                stable = True
+                break
+        simulated += n
     per_rotor = {m: {k: np.concatenate([b[m][k] for b in parts]) for k in parts[0][m]} for m in state.modes}
-    return per_rotor, state.record()
+    return per_rotor, state.record(), simulated

@@ -24,8 +24,10 @@ Nothing here imports dask until a Dask backend is asked for.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import pickle
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -81,12 +83,18 @@ class Backend:
 
 
 class LocalBackend(Backend):
-    """This process (``workers = 1``, or a single job) or a pool of ``workers`` processes."""
+    """This process (``workers = 1``, or a single job) or a pool of ``workers`` processes.
+
+    The pool is started at the first call that needs it and kept until :meth:`close`, so
+    that a run calling :meth:`map_ordered` many times (an adaptive run, block by block)
+    starts its worker processes once.
+    """
 
     def __init__(self, workers: int = 1):
         if int(workers) < 1:
             raise ValueError(f"workers must be ≥ 1; got {workers}")
         self._workers = int(workers)
+        self._pool = None
 
     @property
     def workers(self) -> int:
@@ -104,15 +112,22 @@ class LocalBackend(Backend):
             for job in jobs:
                 yield fn(*job)
             return
-        from concurrent.futures import ProcessPoolExecutor
+        if self._pool is None:
+            from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(max_workers=self._workers)
-        finished = False
+            self._pool = ProcessPoolExecutor(max_workers=self._workers)
+        futures = [self._pool.submit(fn, *job) for job in jobs]
         try:
-            yield from pool.map(fn, *zip(*jobs, strict=True))
-            finished = True
-        finally:  # on an interruption the queued jobs are dropped, not run to the end
-            pool.shutdown(wait=True, cancel_futures=not finished)
+            for f in futures:
+                yield f.result()
+        finally:  # closed early or interrupted: the queued jobs are dropped, not run to the end
+            for f in futures:
+                f.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 @dataclass(frozen=True)
@@ -179,6 +194,7 @@ class DaskBackend(Backend):
         self._cluster = cluster
         self._spec = spec
         self._live: set = set()  # futures of jobs not yet yielded, cancelled on close
+        self._sent: dict = {}  # SHA-256 of a pickled object → its future: what was scattered, sent once
 
     @property
     def workers(self) -> int:
@@ -211,9 +227,24 @@ class DaskBackend(Backend):
                 and all(len(j) == len(first) and j[i] is a for j in jobs)]
         if not same:
             return jobs
-        # broadcast: a copy on every worker, so that no worker is preferred for holding the only one
-        sent = {i: self.client.scatter(first[i], broadcast=True, hash=False) for i in same}
+        sent = {i: self._scattered(first[i]) for i in same}
         return [tuple(sent.get(i, a) for i, a in enumerate(job)) for job in jobs]
+
+    def _scattered(self, obj):
+        """The future of ``obj`` on the workers, scattered at its first use by this backend and keyed
+        by its pickled bytes, so that a run that maps many times (an adaptive run, round by round, or
+        the second pass of a streaming run) sends an equal task once."""
+        try:
+            key = hashlib.sha256(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)).hexdigest()
+        except Exception:  # noqa: BLE001 - not picklable by pickle (a closure: dask uses cloudpickle): not kept
+            key = None
+        future = self._sent.get(key) if key is not None else None
+        if future is None:
+            # broadcast: a copy on every worker, so that no worker is preferred for holding the only one
+            future = self.client.scatter(obj, broadcast=True, hash=False)
+            if key is not None:
+                self._sent[key] = future
+        return future
 
     def map_ordered(self, fn, jobs):
         from distributed import as_completed
@@ -246,6 +277,7 @@ class DaskBackend(Backend):
                 self._live.difference_update(rest)
 
     def close(self) -> None:
+        self._sent.clear()
         if self._live:
             try:
                 self.client.cancel(list(self._live))
