@@ -168,6 +168,23 @@ def test_map_ordered_yields_in_job_order(client):
     assert list(LocalBackend(1).map_ordered(first_slow, jobs[:2]))[1][0] == 1
 
 
+def worker_pid(i):
+    return i, os.getpid()
+
+
+def test_local_pool_is_started_once_and_stopped_on_close():
+    """A pool backend keeps its worker processes from one map to the next (an adaptive run maps once per
+    round) and stops them on close; results stay in job order."""
+    with LocalBackend(2) as b:
+        first = list(b.map_ordered(worker_pid, [(i,) for i in range(6)]))
+        pool = b._pool
+        second = list(b.map_ordered(worker_pid, [(i,) for i in range(6)]))
+        assert b._pool is pool and [r[0] for r in first] == [r[0] for r in second] == list(range(6))
+        assert {p for _, p in second} <= {p for _, p in first} | set(pool._processes)
+        assert os.getpid() not in {p for _, p in first + second}
+    assert b._pool is None
+
+
 def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
     """The same statistics and per-rotor numbers as the local run, on a cluster reached through a
     scheduler file and on a fresh local:1 cluster; the backend is recorded."""

@@ -139,9 +139,13 @@ def monte_carlo(
         if progress is not None:
             progress(len(mx))
 
-    with closing(run.map_ordered(simulate_blocks, jobs)) as results:  # in block order, on every backend
-        for lo, res in results:
-            store(lo, res)
+    try:
+        with closing(run.map_ordered(simulate_blocks, jobs)) as results:  # in block order, on every backend
+            for lo, res in results:
+                store(lo, res)
+    finally:
+        if run is not backend:  # a pool started here stops here
+            run.close()
     return out
 
 
@@ -163,8 +167,12 @@ def _ordered(backend: Backend | None, workers: int, fn, args: list):
     """``fn(*a)`` for each ``a`` of ``args``, in order, on ``backend`` (default: this process, or
     ``workers`` local processes)."""
     run = backend if backend is not None else LocalBackend(workers)
-    with closing(run.map_ordered(fn, args)) as results:
-        yield from results
+    try:
+        with closing(run.map_ordered(fn, args)) as results:
+            yield from results
+    finally:
+        if run is not backend:  # a pool started here stops here
+            run.close()
 
 
 @dataclass(frozen=True, eq=False)
