@@ -2,6 +2,7 @@
 second pass, against independent references (numpy percentiles, mean and std, scipy skew/kurtosis and
 quantile_test on the same arrays), and invariance under chunking, merge order and workers."""
 
+import json
 import random
 
 import numpy as np
@@ -175,6 +176,39 @@ def test_second_pass_regenerated_equals_kept_arrays_and_chunk_size(paper_study):
                 for key in ref[m]:
                     np.testing.assert_array_equal(run.per_rotor[m][key], ref[m][key])
     assert out[0] == out[1] == out[2]
+
+
+def test_second_pass_reads_the_samples_file_instead_of_simulating_again(tmp_path, paper_study, monkeypatch):
+    """A run too big to hold its outputs in memory, writing samples.parquet: the second pass reads the file
+    back (exactly the computed bits) and gives the statistics of a run that simulates the blocks again."""
+    import tolerance.simulation.monte_carlo as mc
+
+    monkeypatch.setattr(mc, "CACHE_BYTES", 1000)  # nothing is held in memory
+    calls = []
+    real = mc.select_blocks
+    monkeypatch.setattr(mc, "select_blocks", lambda *a: calls.append(a[1:3]) or real(*a))
+    regen = run_study(paper_study, samples=9000, seed=6, keep_samples=False)
+    assert regen.provenance["second_pass"]["read_from"] == "simulation" and calls
+    calls.clear()
+    w = SamplesWriter(tmp_path, "parquet", [m.name for m in paper_study.modes])
+    res = run_study(paper_study, samples=9000, seed=6, keep_samples=True, on_chunk=w, reread=w.read_back,
+                    chunk_size=RNG_BLOCK)
+    w.close()
+    second = res.provenance["second_pass"]
+    assert second["read_from"] == "samples file" and not second["regenerated"] and calls == []
+    assert json.dumps(res.to_dict()["modes"]) == json.dumps(regen.to_dict()["modes"])
+    assert second["kept_values"] == regen.provenance["second_pass"]["kept_values"]
+    ref = monte_carlo(paper_study.rig, paper_study.scenario, paper_study.modes, paper_study.compensation,
+                      paper_study.options, samples=9000, seed=6)
+    back = list(w.read_back()())
+    assert len(back) == 3  # one row group per chunk
+    for k, m in enumerate(ref):
+        np.testing.assert_array_equal(np.concatenate([b[m][0] for b in back]), ref[m]["max_gap"])
+        np.testing.assert_array_equal(np.concatenate([b[m][1] for b in back]), ref[m]["std_gap"])
+    c = SamplesWriter(tmp_path, "csv", ["none"])
+    c(0, {"none": (ref["none"]["max_gap"][:5], ref["none"]["std_gap"][:5], None)})
+    assert c.read_back() is None  # its 9 digits are not the computed bits: the blocks are simulated again
+    c.close()
 
 
 def test_samples_written_block_by_block_are_the_rotors(tmp_path, paper_study):

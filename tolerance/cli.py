@@ -581,7 +581,8 @@ def _cmd_run(args) -> int:
                     study, samples=args.samples, seed=args.seed, chunk_size=args.chunk_size,
                     workers=args.workers, engine=args.engine, progress=bars.rotor_callback, threads=args.threads,
                     command=args.command_line, max_memory=args.max_memory, on_block=bars.block_callback,
-                    on_chunk=writer, cluster=args.cluster,
+                    on_chunk=writer, reread=writer.read_back if writer is not None else None,
+                    cluster=args.cluster,
                 )
         finally:
             if writer is not None:

@@ -163,6 +163,7 @@ def run_study(
     client=None,
     keep_samples: bool | None = None,
     on_chunk: Callable[[int, dict], None] | None = None,
+    reread: Callable[[], Callable | None] | None = None,
 ) -> StudyResult:
     """Run the Monte Carlo docking study and compute its statistics.
 
@@ -212,6 +213,10 @@ def run_study(
     on_chunk : callable, optional
         ``on_chunk(lo, {mode: (max_gap, std_gap, in_limits)})`` receives the per-rotor results of
         each chunk in rotor order when samples are kept (the samples file written block by block).
+    reread : callable, optional
+        With ``on_chunk``: ``reread()``, called after the first pass, returns a source of the
+        rows ``on_chunk`` received, exactly (``SamplesWriter.read_back``), or None; the second
+        pass of the percentiles then reads them instead of simulating the blocks again.
 
     The statistics are computed from per-block summaries and a second pass (methods §7.8), the
     same way whether or not samples are kept; without kept samples memory does not grow with
@@ -256,12 +261,13 @@ def run_study(
                 samples=study.samples, seed=study.seed, threshold=study.threshold, chunk_size=chunk,
                 workers=workers, engine=engine, threads=used_threads, progress=progress,
                 on_block=on_chunk if keep else None, keep=True if in_memory else None, backend=backend,
+                reread=reread if keep and on_chunk is not None else None,
             )
             t_sim = clock.elapsed() - t_start
             stats, kept_values = _statistics(run.summary, run.select, study)
             per_rotor = run.per_rotor if in_memory else None
-            second = {"regenerated": run.regenerates, "time_s": round(clock.elapsed() - t_start - t_sim, 4),
-                      "kept_values": kept_values}
+            second = {"regenerated": run.regenerates, "read_from": run.second_pass_source,
+                      "time_s": round(clock.elapsed() - t_start - t_sim, 4), "kept_values": kept_values}
         else:
             # a pool or a cluster simulates as many adaptive blocks at once as it has workers, one job
             # each; the rule is checked block by block, in order, so the numbers do not depend on it
@@ -285,7 +291,7 @@ def run_study(
                 summarise(0, res, float(study.threshold)),
                 lambda windows: merge_selected([select({m: (mx, sd) for m, (mx, sd, _) in res.items()}, windows)]),
                 study)
-            second = {"regenerated": False, "time_s": round(clock.elapsed() - t_start - t_sim, 4),
+            second = {"regenerated": False, "read_from": "memory", "time_s": round(clock.elapsed() - t_start - t_sim, 4),
                       "kept_values": kept_values}  # the rotors are in memory: the second pass reads them
             lookahead = {"ahead": ahead, "blocks_simulated": simulated}  # surplus blocks: simulated, not used
             if keep and on_chunk is not None:  # the samples file of an adaptive run, in one piece

@@ -74,6 +74,28 @@ class SamplesWriter:
             pd.DataFrame(data).to_csv(self._fh, header=self.rows == 0, index=False, float_format="%.9g")
         self.rows += n
 
+    def read_back(self):
+        """The rows written so far, again, chunk by chunk in rotor order, exactly as written:
+        yields ``{mode: (max_gap, std_gap)}`` per row group (the second pass of a streaming run
+        reads them instead of simulating the blocks again). Finishes the file first: nothing
+        can be appended after. Parquet only (its doubles are the computed bits); None for CSV,
+        whose 9 digits are not."""
+        if self.fmt != "parquet" or self.rows == 0:
+            return None
+        self.close()
+        path, modes = self.path, self.modes
+
+        def chunks():
+            import pyarrow.parquet as pq
+
+            f = pq.ParquetFile(path)
+            for g in range(f.num_row_groups):
+                table = f.read_row_group(g, columns=[f"{m}.{index_field(i)}" for m in modes for i in INDEXES])
+                cols = [c.to_numpy() for c in table.columns]
+                yield {m: (cols[2 * k], cols[2 * k + 1]) for k, m in enumerate(modes)}
+
+        return chunks
+
     def close(self) -> None:
         if self._writer is not None:
             self._writer.close()

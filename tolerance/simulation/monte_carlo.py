@@ -7,7 +7,7 @@ Every mode sees the same random numbers (common random numbers).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from contextlib import closing
 from dataclasses import dataclass
 
@@ -187,11 +187,19 @@ class SummarisedRun:
     ranges: tuple
     workers: int
     backend: Backend | None = None
+    #: ``reread()`` yields the first pass's per-rotor results again, exactly, chunk by chunk in rotor
+    #: order (``{mode: (max_gap, std_gap)}``: the kept samples file), or None
+    reread: Callable[[], Iterable[dict]] | None = None
 
     @property
     def regenerates(self) -> bool:
-        """True if the second pass simulates the blocks again (the arrays were not kept)."""
-        return self.per_rotor is None
+        """True if the second pass simulates the blocks again (neither arrays nor a samples file kept)."""
+        return self.per_rotor is None and self.reread is None
+
+    @property
+    def second_pass_source(self) -> str:
+        """Where the second pass reads the values: ``"memory"``, ``"samples file"`` or ``"simulation"``."""
+        return "memory" if self.per_rotor is not None else "samples file" if self.reread is not None else "simulation"
 
     def select(self, windows: dict) -> dict:
         """The values of every series in its ``windows`` bins, sorted: ``{mode: {index: values}}``;
@@ -199,6 +207,8 @@ class SummarisedRun:
         if self.per_rotor is not None:
             got = select({m: (v["max_gap"], v["std_gap"]) for m, v in self.per_rotor.items()}, windows)
             return merge_selected([got])
+        if self.reread is not None:
+            return merge_selected(select(res, windows) for res in self.reread())
         args = [(self.task, first, last, windows) for first, last in self.ranges]
         return merge_selected(_ordered(self.backend, self.workers, select_blocks, args))
 
@@ -221,6 +231,7 @@ def summarise_run(
     on_block: Callable[[int, dict], None] | None = None,
     keep: bool | None = None,
     backend: Backend | None = None,
+    reread: Callable[[], Callable[[], Iterable[dict]] | None] | None = None,
 ) -> SummarisedRun:
     """The first pass of a streaming run: every chunk summarised where it is simulated, the
     summaries merged as they arrive, in block order.
@@ -231,6 +242,10 @@ def summarise_run(
     chunks in flight and the summaries, not by ``samples``, unless the arrays are kept. The
     numbers do not depend on ``chunk_size``, ``workers``, ``threads`` or the ``backend``
     (:mod:`tolerance.simulation.backends`, e.g. a Dask cluster), which runs both passes.
+
+    ``reread()``, called after the first pass when the arrays were not kept, may return a
+    source of the per-rotor results ``on_block`` wrote (``SamplesWriter.read_back``): the
+    second pass then reads them instead of simulating the blocks again (the same bits).
     """
     if samples < 1:
         raise ValueError(f"samples must be ≥ 1; got {samples}")
@@ -263,4 +278,6 @@ def summarise_run(
                 progress(summary.n)
             yield summary
 
-    return SummarisedRun(merge(summaries()), out, task, ranges, workers, backend)
+    merged = merge(summaries())
+    source = reread() if reread is not None and out is None else None
+    return SummarisedRun(merged, out, task, ranges, workers, backend, source)
