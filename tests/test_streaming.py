@@ -187,12 +187,16 @@ def test_second_pass_reads_the_samples_file_instead_of_simulating_again(tmp_path
     calls = []
     real = mc.select_blocks
     monkeypatch.setattr(mc, "select_blocks", lambda *a: calls.append(a[1:3]) or real(*a))
-    regen = run_study(paper_study, samples=9000, seed=6, keep_samples=False)
+    seen = []
+    regen = run_study(paper_study, samples=9000, seed=6, keep_samples=False, second_progress=seen.append)
     assert regen.provenance["second_pass"]["read_from"] == "simulation" and calls
+    assert sum(seen) == 9000  # the second pass shows its progress
     calls.clear()
     w = SamplesWriter(tmp_path, "parquet", [m.name for m in paper_study.modes])
+    seen.clear()
     res = run_study(paper_study, samples=9000, seed=6, keep_samples=True, on_chunk=w, reread=w.read_back,
-                    chunk_size=RNG_BLOCK)
+                    chunk_size=RNG_BLOCK, second_progress=seen.append)
+    assert seen == [RNG_BLOCK, RNG_BLOCK, 9000 - 2 * RNG_BLOCK]
     w.close()
     second = res.provenance["second_pass"]
     assert second["read_from"] == "samples file" and not second["regenerated"] and calls == []
@@ -202,7 +206,7 @@ def test_second_pass_reads_the_samples_file_instead_of_simulating_again(tmp_path
                       paper_study.options, samples=9000, seed=6)
     back = list(w.read_back()())
     assert len(back) == 3  # one row group per chunk
-    for k, m in enumerate(ref):
+    for m in ref:
         np.testing.assert_array_equal(np.concatenate([b[m][0] for b in back]), ref[m]["max_gap"])
         np.testing.assert_array_equal(np.concatenate([b[m][1] for b in back]), ref[m]["std_gap"])
     c = SamplesWriter(tmp_path, "csv", ["none"])

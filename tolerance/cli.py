@@ -218,7 +218,8 @@ class _Bars:
         self._bar("", self.total, self.unit).update(n)
 
     def stages(self, stage: str, n: int, total: int) -> None:
-        self._bar(stage, total, {"model": "row", "analysis": "output"}.get(stage, "step")).update(n)
+        unit = {"model": "row", "analysis": "output"}.get(stage, "rotor" if "pass" in stage else "step")
+        self._bar(stage, total, unit).update(n)
 
     def block(self, check) -> None:
         """After an adaptive block: its number and the largest 2·s/δ so far, beside the rotor bar."""
@@ -245,6 +246,11 @@ class _Bars:
     @property
     def block_callback(self):
         return self.block if self.enabled else None
+
+    @property
+    def second_pass_callback(self):
+        """The exact percentiles' second pass over the rotors (reading back or simulating again)."""
+        return (lambda n: self.stages("percentiles, second pass", n, self.total)) if self.enabled else None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -582,6 +588,7 @@ def _cmd_run(args) -> int:
                     workers=args.workers, engine=args.engine, progress=bars.rotor_callback, threads=args.threads,
                     command=args.command_line, max_memory=args.max_memory, on_block=bars.block_callback,
                     on_chunk=writer, reread=writer.read_back if writer is not None else None,
+                    second_progress=bars.second_pass_callback,
                     cluster=args.cluster,
                 )
         finally:

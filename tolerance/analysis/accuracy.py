@@ -164,6 +164,7 @@ def run_study(
     keep_samples: bool | None = None,
     on_chunk: Callable[[int, dict], None] | None = None,
     reread: Callable[[], Callable | None] | None = None,
+    second_progress: Callable[[int], None] | None = None,
 ) -> StudyResult:
     """Run the Monte Carlo docking study and compute its statistics.
 
@@ -217,6 +218,9 @@ def run_study(
         With ``on_chunk``: ``reread()``, called after the first pass, returns a source of the
         rows ``on_chunk`` received, exactly (``SamplesWriter.read_back``), or None; the second
         pass of the percentiles then reads them instead of simulating the blocks again.
+    second_progress : callable, optional
+        ``second_progress(rotors)`` as the second pass reads back or simulates again a chunk
+        (not called when it reads the arrays in memory).
 
     The statistics are computed from per-block summaries and a second pass (methods §7.8), the
     same way whether or not samples are kept; without kept samples memory does not grow with
@@ -264,7 +268,7 @@ def run_study(
                 reread=reread if keep and on_chunk is not None else None,
             )
             t_sim = clock.elapsed() - t_start
-            stats, kept_values = _statistics(run.summary, run.select, study)
+            stats, kept_values = _statistics(run.summary, lambda w: run.select(w, progress=second_progress), study)
             per_rotor = run.per_rotor if in_memory else None
             second = {"regenerated": run.regenerates, "read_from": run.second_pass_source,
                       "time_s": round(clock.elapsed() - t_start - t_sim, 4), "kept_values": kept_values}

@@ -201,16 +201,25 @@ class SummarisedRun:
         """Where the second pass reads the values: ``"memory"``, ``"samples file"`` or ``"simulation"``."""
         return "memory" if self.per_rotor is not None else "samples file" if self.reread is not None else "simulation"
 
-    def select(self, windows: dict) -> dict:
+    def select(self, windows: dict, progress: Callable[[int], None] | None = None) -> dict:
         """The values of every series in its ``windows`` bins, sorted: ``{mode: {index: values}}``;
-        read from the kept arrays, else regenerated block by block (the same numbers)."""
+        from the kept arrays, else read back from the samples file, else regenerated block by block
+        (the same numbers). ``progress(rotors)`` follows the blocks read or regenerated."""
         if self.per_rotor is not None:
             got = select({m: (v["max_gap"], v["std_gap"]) for m, v in self.per_rotor.items()}, windows)
             return merge_selected([got])
+
+        def counted(parts, rotors):
+            for part, n in zip(parts, rotors, strict=True):
+                if progress is not None:
+                    progress(n)
+                yield part
+
+        rotors = [min(self.task.samples, last * RNG_BLOCK) - first * RNG_BLOCK for first, last in self.ranges]
         if self.reread is not None:
-            return merge_selected(select(res, windows) for res in self.reread())
+            return merge_selected(counted((select(res, windows) for res in self.reread()), rotors))
         args = [(self.task, first, last, windows) for first, last in self.ranges]
-        return merge_selected(_ordered(self.backend, self.workers, select_blocks, args))
+        return merge_selected(counted(_ordered(self.backend, self.workers, select_blocks, args), rotors))
 
 
 def summarise_run(
