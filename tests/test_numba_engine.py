@@ -135,3 +135,34 @@ def test_run_study_records_threads_and_versions_are_cached(paper_study):
     v = package_versions()
     v["numpy"] = "changed"
     assert package_versions()["numpy"] == np.__version__  # a copy each call
+
+
+def test_compile_note_needs_fresh_indexes_of_both_kernels(tmp_path, monkeypatch):
+    """The 'compiling once' note is due unless numba's index files of both kernels are newer than the
+    engine's source: a missing kernel or an index older than the source (numba recompiles then) counts."""
+    import os
+
+    from tolerance.simulation.engines import compile_pending
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
+    src = tmp_path / "numba_engine.py"
+    src.write_text("# engine")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    os.utime(src, (1_000, 1_000))
+    assert compile_pending(tmp_path)  # no cache at all
+    serial = cache / "numba_engine._run_serial-229.py311.nbi"
+    serial.write_bytes(b"")
+    os.utime(serial, (2_000, 2_000))
+    assert compile_pending(tmp_path)  # one kernel only
+    parallel = cache / "numba_engine._run_parallel-243.py311.nbi"
+    parallel.write_bytes(b"")
+    os.utime(parallel, (500, 500))
+    assert compile_pending(tmp_path)  # the parallel kernel's index predates the source: stale
+    os.utime(parallel, (2_000, 2_000))
+    assert not compile_pending(tmp_path)
+    os.utime(src, (3_000, 3_000))  # the source edited after both
+    assert compile_pending(tmp_path)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
+    assert not compile_pending(tmp_path)  # a cache elsewhere: nothing to judge from

@@ -85,15 +85,16 @@ def resolve_engine(options: ModelOptions, engine: str = "auto", rig: Rig | None 
     return select_engine(options, engine, rig)[1]
 
 
-def compile_pending() -> bool:
+def compile_pending(here=None) -> bool:
     """True if the compiled engine has no cache yet, so that its first use compiles it (about
-    20–40 s); judged from numba's index files of the kernels beside the engine's module."""
+    20–40 s); judged from numba's index files of the kernels beside the engine's module
+    (``here``: the folder of ``numba_engine.py``, by default this package's)."""
     import os
     from pathlib import Path
 
     if os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("NUMBA_DISABLE_JIT"):
         return False  # a cache elsewhere, or no compiling at all: nothing to say
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parent if here is None else Path(here)
     source = (here / "numba_engine.py").stat().st_mtime
     # an index written after the engine's source last changed (an older one is stale: numba
     # recompiles), for both kernels a run may use
