@@ -27,7 +27,8 @@ def run_dir(tmp_path_factory):
 
 def test_run_writes_results_folder(run_dir, capsys):
     names = sorted(p.name for p in run_dir.iterdir())
-    assert names == [".tolerance-results", "provenance.json", "results.json", "rig.toml", "samples.parquet", "study.toml"]
+    assert names == [".tolerance-results", "distributions.json.gz", "provenance.json", "results.json", "rig.toml",
+                     "samples.parquet", "study.toml"]
     res = json.loads((run_dir / "results.json").read_text())
     assert res["samples"] == 3000 and res["seed"] == 7 and res["threshold_mm"] == 0.08
     assert list(res["modes"]) == ["none", "I", "II-1", "II-2", "II-3"]

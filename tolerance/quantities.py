@@ -35,6 +35,7 @@ __all__ = [
     "FIXED_PART_AXES",
     "UPPER_KINDS",
     "upper_label",
+    "HISTOGRAM_TOP",
 ]
 
 #: The two docking indexes, in the order every table lists them.
@@ -111,6 +112,10 @@ FIXED_PART_AXES = ("x", "y", "z", "alpha", "beta", "gamma")
 
 #: How the upper limit U of the interval is defined (methods §7).
 UPPER_KINDS = ("percentile", "normal")
+
+#: The percentile (in %) at which a report's histograms end: their axis runs to the largest of the
+#: modes' (exact, like every percentile of a run, so that a run without samples draws the same bins).
+HISTOGRAM_TOP = 99.9
 
 
 def upper_label(upper_limit: str, confidence: float) -> str:

@@ -23,7 +23,7 @@ from ..study.study_file import load_study, study_from_dict
 from .adaptive import AdaptiveRecord, BlockCheck, plan_for, run_adaptive
 from .provenance import Clock, provenance
 from .statistics import ModeStatistics
-from .streaming import rank_windows, summary_statistics
+from .streaming import rank_windows, summary_distributions, summary_statistics
 
 __all__ = ["run_study", "StudyResult"]
 
@@ -47,6 +47,10 @@ class StudyResult:
     adaptive : AdaptiveRecord or None
         The rule, blocks and tolerances of a run with ``samples = "auto"`` (methods §6.6); None
         for a fixed number of rotors.
+    distributions : dict or None
+        The distribution data of the figures, from the merged block summaries
+        (:func:`~tolerance.analysis.streaming.summary_distributions`): written to the run folder as
+        ``distributions.json.gz``, so that a report draws its histograms and CDFs without samples.
     """
 
     study: Study
@@ -54,6 +58,7 @@ class StudyResult:
     statistics: dict[str, ModeStatistics]
     provenance: dict = field(default_factory=dict)
     adaptive: AdaptiveRecord | None = None
+    distributions: dict | None = None
 
     @property
     def seed(self) -> int:
@@ -134,16 +139,18 @@ class StudyResult:
                 f"modes {list(self.statistics)}>")
 
 
-def _statistics(summary, select, study: Study) -> tuple[dict[str, ModeStatistics], int]:
+def _statistics(summary, select, study: Study) -> tuple[dict[str, ModeStatistics], int, dict]:
     """The per-mode statistics of a run from its merged ``summary`` and ``select(windows)``, the
     values in the bins of the needed ranks (the second pass, methods §7.8); with the number of
-    values it kept. A fixed and an adaptive run both go through here, so that they agree bit for bit."""
+    values it kept and the distribution data of the figures. A fixed and an adaptive run both go
+    through here, so that they agree bit for bit."""
     windows = rank_windows(summary, study.confidence, study.upper_limit)
     selected = select(windows)
     stats = summary_statistics(summary, windows, selected, confidence=study.confidence,
                                upper_limit=study.upper_limit, reference="none",
                                labels={m.name: m.label for m in study.modes})
-    return stats, int(sum(v.size for per in selected.values() for v in per.values()))
+    kept = int(sum(v.size for per in selected.values() for v in per.values()))
+    return stats, kept, summary_distributions(summary, windows, selected)
 
 
 def run_study(
@@ -257,7 +264,7 @@ def run_study(
                 on_block=on_chunk if keep else None, keep=True if in_memory else None, backend=backend,
             )
             t_sim = clock.elapsed() - t_start
-            stats, kept_values = _statistics(run.summary, run.select, study)
+            stats, kept_values, distributions = _statistics(run.summary, run.select, study)
             per_rotor = run.per_rotor if in_memory else None
             second = {"regenerated": run.regenerates, "time_s": round(clock.elapsed() - t_start - t_sim, 4),
                       "kept_values": kept_values}
@@ -275,7 +282,7 @@ def run_study(
             study = study.with_overrides(samples=record.samples)
             t_sim = clock.elapsed() - t_start
             res = {m: (v["max_gap"], v["std_gap"], v["in_limits"]) for m, v in per_rotor.items()}
-            stats, kept_values = _statistics(
+            stats, kept_values, distributions = _statistics(
                 summarise(0, res, float(study.threshold)),
                 lambda windows: merge_selected([select({m: (mx, sd) for m, (mx, sd, _) in res.items()}, windows)]),
                 study)
@@ -303,4 +310,5 @@ def run_study(
         simulation_time_s=round(t_sim, 4),
         second_pass=second,
     )
-    return StudyResult(study=study, per_rotor=per_rotor, statistics=stats, provenance=prov, adaptive=record)
+    return StudyResult(study=study, per_rotor=per_rotor, statistics=stats, provenance=prov, adaptive=record,
+                       distributions=distributions)

@@ -12,6 +12,10 @@ The statistics are those of :mod:`tolerance.analysis.statistics`, with the same 
   in the merged histogram; :func:`rank_windows` names the bins that hold them, the second
   pass keeps only the values in those bins, and the order statistics follow from them and
   the counts below each bin (:func:`order_statistic`).
+
+The same summary gives the distribution data a report draws its histograms and CDFs from when
+the run kept no per-rotor samples (:func:`summary_distributions`): the merged fine histogram, the
+exact p99.9 and the lognormal fit from the log moments.
 """
 
 from __future__ import annotations
@@ -20,14 +24,15 @@ import math
 
 import numpy as np
 
-from ..quantities import INDEXES, UPPER_KINDS
-from ..simulation.block_summary import BlockSummary, SeriesSummary, power_sums
+from ..quantities import HISTOGRAM_TOP, INDEXES, UPPER_KINDS
+from ..simulation.block_summary import MANTISSA_BITS, BlockSummary, SeriesSummary, log_moments, power_sums
 from .capability import P_UPPER, capability_of, quantile_interval_ranks
 from .estimators import normal_quantile, t_quantile, wilson_interval
 from .statistics import IndexStatistics, ModeStatistics, with_declines
 
 __all__ = ["percentile_levels", "percentile_ranks", "interpolate", "series_ranks", "rank_windows",
-           "order_statistic", "series_statistics", "summary_statistics"]
+           "order_statistic", "series_statistics", "summary_statistics", "series_distribution",
+           "summary_distributions"]
 
 #: The fixed percentile levels of every index (methods §7.1).
 FIXED_LEVELS = (2.5, 50.0, 97.5)
@@ -67,9 +72,10 @@ def interpolate(a: float, b: float, t: float) -> float:
 
 
 def series_ranks(n: int, index: str, confidence: float, upper_limit: str) -> set[int]:
-    """Every 0-based rank a series' statistics need."""
+    """Every 0-based rank a series' statistics need, and those of :data:`~tolerance.quantities.HISTOGRAM_TOP`
+    for its distribution data."""
     ranks = set()
-    for level in percentile_levels(index, confidence, upper_limit):
+    for level in (*percentile_levels(index, confidence, upper_limit), HISTOGRAM_TOP):
         prev, nxt, _ = percentile_ranks(n, level)
         ranks.update((prev, nxt))
     if upper_limit == "percentile":
@@ -201,3 +207,30 @@ def summary_statistics(
                                      mean=mx.mean, sd=mx.std, qualified=count, rate_ci=(float(lo), float(hi))),
         )
     return out
+
+
+def _order_value(ser: SeriesSummary, window_bins: np.ndarray, values: np.ndarray, level: float) -> float:
+    prev, nxt, gamma = percentile_ranks(ser.n, level)
+    return interpolate(order_statistic(ser, window_bins, values, prev), order_statistic(ser, window_bins, values, nxt),
+                       gamma)
+
+
+def series_distribution(ser: SeriesSummary, window_bins: np.ndarray, values: np.ndarray) -> dict:
+    """What a report's figures need of one series, from its merged summary and the second pass (never
+    from per-rotor arrays): ``n``, ``min``, ``max``, ``top``, the exact p99.9 (numpy's percentile at
+    :data:`~tolerance.quantities.HISTOGRAM_TOP`, where a report's histograms end), the
+    ``lognormal`` fit with location 0 (``n`` positive values, ``mu`` and ``sigma``: mean and ddof-0 SD
+    of their logarithms, as ``scipy.stats.lognorm.fit(x, floc=0)`` gives them), and the merged fine
+    histogram ``bins``, ``counts`` (int64)."""
+    log_n, mu, sigma = log_moments(ser.log_rows)
+    return {"n": ser.n, "min": ser.min, "max": ser.max,
+            "top": _order_value(ser, window_bins, values, HISTOGRAM_TOP),
+            "lognormal": {"n": log_n, "mu": mu, "sigma": sigma}, "bins": ser.bins, "counts": ser.counts}
+
+
+def summary_distributions(summary: BlockSummary, windows: dict, selected: dict) -> dict:
+    """The distribution data of a run (the content of its ``distributions.json.gz``, docs/results-schema.md):
+    the grid, and per mode and index :func:`series_distribution`."""
+    return {"grid": {"mantissa_bits": MANTISSA_BITS}, "histogram_top_pct": HISTOGRAM_TOP,
+            "modes": {name: {index: series_distribution(getattr(m, index), windows[name][index], selected[name][index])
+                             for index in INDEXES} for name, m in summary.modes.items()}}

@@ -1,8 +1,9 @@
 """The accuracy report of a run folder: its template context and its figures.
 
 :func:`build_context` turns what a run saved (``results.json``, ``provenance.json``,
-the resolved study, the rig copy, the per-rotor samples) into a context of
-*formatted strings*; nothing is recomputed.
+the resolved study, the rig copy, the per-rotor samples or, without them, the streamed
+counts of ``distributions.json.gz``) into a context of *formatted strings*; nothing is
+recomputed.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 from .. import __version__
 from ..errors import ReportError
 from ..quantities import ARCSEC, upper_label
-from ..results.names import RESULTS, STUDY
+from ..results.names import DISTRIBUTIONS, RESULTS, STUDY
 from ..results.run_folder import RunFolder
 from ..summaries.accuracy import (
     FEW_ROTORS,
@@ -323,11 +324,22 @@ def _scenario_tables(study, results: dict) -> list[dict]:
     return [kv("Docking task, model and compensation", [(r["key"], r["value"]) for r in rows])]
 
 
+def _figure_source(run: RunFolder) -> str:
+    """What the histograms and CDFs are drawn from, in words (Provenance and the Figures section)."""
+    if run.has_samples:
+        return f"the per-rotor samples ({run.samples_file.name})"
+    if run.distributions_file is not None:
+        return (f"the streamed counts ({DISTRIBUTIONS}: the merged fine histograms of the block summaries, "
+                "methods §7.8), not from samples: the run kept none")
+    return "— (the run saved neither samples nor distribution data)"
+
+
 def _provenance(run: RunFolder) -> list[dict]:
     p = run.provenance
     rng = p.get("rng", {})
     wall = (f"{p['wall_time_s']:.2f} s (simulation {p.get('simulation_time_s', float('nan')):.2f} s)"
             if "wall_time_s" in p else "—")
+    files = [(f"{name} SHA-256", f.get("sha256") or "—", True) for name, f in (p.get("files") or {}).items()]
     return provenance_rows(p, [
         ("Rig file", p.get("rig_file") or "—", True),
         ("Rig file SHA-256", p.get("rig_sha256") or "—", True),
@@ -337,6 +349,8 @@ def _provenance(run: RunFolder) -> list[dict]:
                            f"{rng.get('block_rotors', '?')} rotors per block", False),
         ("Engine", f"{p.get('engine', '?')}, chunk {p.get('chunk_size', '?')} rotors, {p.get('workers', '?')} worker(s)", False),
         ("Platform", p.get("platform", "—"), False),
+        *files,
+        ("Histograms and CDFs drawn from", _figure_source(run), False),
     ], run.path, "run_study", wall)
 
 
@@ -429,10 +443,7 @@ def build_context(
             "Skewness and excess kurtosis are the sample (biased) moments, 0 for a normal distribution."
         ),
         "figures": figures or [],
-        "no_figures_reason": "" if run.has_samples else (
-            "This run saved no per-rotor samples (output.samples_format = \"none\"), so the histograms and "
-            "distribution functions cannot be drawn without recomputing; re-run with samples_format = \"parquet\"."
-        ),
+        "figures_note": _figures_note(run),
         "input_tables": _rig_tables(study, run.rig_raw) + _scenario_tables(study, res),
         "provenance": _provenance(run),
         "more_provenance": [{"title": t, "rows": rows} for t, rows in (more_provenance or [])],
@@ -447,6 +458,23 @@ def build_context(
     }
 
 
+def _figures_note(run: RunFolder) -> str:
+    """The note above the figures of a run without samples: what they are drawn from, or why some are missing."""
+    if run.has_samples:
+        return ""
+    if run.distributions_file is not None:
+        return (f"This run kept no per-rotor samples. Its histograms and distribution functions are drawn from the "
+                f"streamed counts ({DISTRIBUTIONS}): the merged fine histograms of the block summaries (bins 2⁻¹² "
+                "≈ 0.024 % wide relative to their values; methods §7.8), not from samples. A bar holds the counts "
+                "between its edges, exact but for the one fine bin at each edge, whose count is shared out in "
+                "proportion; each CDF point lies within the fine bins of its neighbouring ranks. The axis range "
+                "(p99.9), the lognormal fit (from the log moments of the summaries), the share beyond the limit "
+                "and every statistic are exact, as with samples.")
+    return ("This run saved no per-rotor samples and no distribution data (a folder written before "
+            f"{DISTRIBUTIONS} existed), so the histograms and distribution functions cannot be drawn without "
+            "recomputing; re-run it with its study.toml.")
+
+
 # --------------------------------------------------------------------------- figures
 
 
@@ -455,6 +483,8 @@ def make_figures(run: RunFolder, cache: FigureCache | None = None) -> list[tuple
 
     With a ``cache`` (the report's figures folder), a figure whose inputs are
     unchanged is taken from it, and the samples are read only if one must be drawn.
+    The histograms and CDFs are drawn from the samples if the run kept them, else from the
+    streamed counts of ``distributions.json.gz`` (the same figures, :func:`_figures_note`).
     """
     cache = cache if cache is not None else FigureCache(None)
     res = run.results
@@ -464,24 +494,29 @@ def make_figures(run: RunFolder, cache: FigureCache | None = None) -> list[tuple
     bins = int(min(run.study.histogram_bins, max(5, round(2 * n ** (1 / 3)))))  # Rice's rule caps small samples
     target = run.study.qualified_rate_target
     inputs = {"results": res, "bins": bins, "target": target}
-    with_samples = {**inputs, "samples": file_stamp(run.samples_file) if run.has_samples else None}
+    if run.has_samples:
+        with_samples = {**inputs, "samples": file_stamp(run.samples_file)}
+        data, counted = run.mode_samples, ""
+    else:
+        with_samples = {**inputs, "samples": None, "distributions": file_stamp(run.distributions_file)}
+        data, counted = run.mode_counts, " Drawn from the streamed counts, not from samples (see above)."
 
     def svg(name, draw, samples=False):
         return cache.svg(name, with_samples if samples else inputs, lambda: F.to_svg(draw()))
 
-    if run.has_samples:
+    if run.has_samples or run.distributions_file is not None:
         out.append(("hist_max.svg", "Histograms of max(Δ)",
                     f"Distribution of max(Δ) per mode (density), with a fitted lognormal (on the gap's own support, "
                     f"> 0), the threshold {thr:g} mm (dashed), the rotors beyond it (dark, with their share) and U95 "
-                    f"(dotted); cf. the paper's Fig. 7.",
-                    svg("hist_max.svg", lambda: F.histograms(res, run.mode_samples("max_gap"), "max_gap", bins=bins), True)))
+                    f"(dotted); cf. the paper's Fig. 7.{counted}",
+                    svg("hist_max.svg", lambda: F.histograms(res, data("max_gap"), "max_gap", bins=bins), True)))
         out.append(("hist_std.svg", "Histograms of σ(Δ)",
-                    "Distribution of σ(Δ) per mode (density), with a fitted lognormal and U95 (dotted).",
-                    svg("hist_std.svg", lambda: F.histograms(res, run.mode_samples("std_gap"), "std_gap", bins=bins), True)))
+                    f"Distribution of σ(Δ) per mode (density), with a fitted lognormal and U95 (dotted).{counted}",
+                    svg("hist_std.svg", lambda: F.histograms(res, data("std_gap"), "std_gap", bins=bins), True)))
         out.append(("ecdf.svg", "Empirical CDFs",
                     f"Empirical cumulative distributions of max(Δ) (left, threshold {thr:g} mm dashed) and σ(Δ) "
-                    "(right) of all modes.",
-                    svg("ecdf.svg", lambda: F.ecdf(res, run.mode_samples("max_gap"), run.mode_samples("std_gap")), True)))
+                    f"(right) of all modes.{counted}",
+                    svg("ecdf.svg", lambda: F.ecdf(res, data("max_gap"), data("std_gap")), True)))
     out.append(("qualified.svg", "Nonconforming rotors",
                 f"Nonconforming rotors per mode (max(Δ) > {thr:g} mm) in ppm on a log axis, with the "
                 f"{100 * res['confidence']:g} % Wilson interval of the qualified rate and the qualified % in "

@@ -3,25 +3,78 @@
 Each function returns a :class:`matplotlib.figure.Figure`; :func:`to_svg` turns it
 into SVG text for the report. Inputs are the saved results (``results.json`` as a
 dict) and per-rotor samples, so a report re-renders from a run folder without
-recomputing anything.
+recomputing anything. A run that kept no samples gives the histograms and CDFs its
+streamed counts instead (:class:`~tolerance.results.distributions.SeriesCounts`, the merged
+fine histograms of ``distributions.json.gz``): :func:`counts_below` and
+:func:`counts_quantiles` read them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..quantities import INDEX_SYMBOL, index_field
+from ..quantities import HISTOGRAM_TOP, INDEX_SYMBOL, index_field
+from ..results.distributions import SeriesCounts
 from .plotting import figure as _figure
 from .plotting import grid as _grid
 from .plotting import mode_color, to_svg
 from .plotting import style as _style
 
-__all__ = ["histograms", "ecdf", "qualified_rates", "decline_rates", "to_svg", "lognormal_density"]
+__all__ = ["histograms", "ecdf", "qualified_rates", "decline_rates", "to_svg", "lognormal_density", "lognormal_pdf",
+           "counts_below", "counts_quantiles"]
+
+
+def _clamped_edges(d: SeriesCounts) -> tuple[np.ndarray, np.ndarray]:
+    """Grid edges of the occupied bins, the first lower edge raised to the minimum and the last upper edge
+    lowered to the maximum (no value lies beyond them)."""
+    lower, upper = d.edges()
+    lower[0], upper[-1] = max(lower[0], d.min), min(upper[-1], d.max)
+    return lower, upper
+
+
+def counts_below(d: SeriesCounts, x) -> np.ndarray:
+    """Number of values below each ``x``, from the fine histogram ``d``: exact where no occupied bin holds
+    ``x`` inside it (``x`` on a grid edge, in an empty stretch, below the minimum or above the maximum);
+    inside an occupied bin, its count shared out linearly between its edges, so off by less than that
+    bin's count."""
+    lower, upper = _clamped_edges(d)
+    cum = np.concatenate([[0], np.cumsum(d.counts)]).astype(np.float64)
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    j = np.searchsorted(upper, x, side="right")  # the first bin that ends above x: the bins before lie below it
+    out = cum[j]
+    inside = j < d.bins.size
+    jj = j[inside]
+    width = upper[jj] - lower[jj]
+    frac = np.where(width > 0, (x[inside] - lower[jj]) / np.where(width > 0, width, 1.0), 0.0)
+    out[inside] += d.counts[jj] * np.clip(frac, 0.0, 1.0)
+    return out
+
+
+def counts_quantiles(d: SeriesCounts, prob) -> np.ndarray:
+    """Quantiles at ``prob`` of the fine histogram ``d``, numpy's (linear) quantile read from the counts: the
+    rank position (n − 1)·p, on the piecewise-linear CDF through the bins' edges (rank r at count r + ½). The
+    result and the sample quantile both lie between the lower edge of the bin that holds rank ⌊(n − 1)·p⌋ and
+    the upper edge of the bin of the next rank: within one fine bin (2⁻¹² relative) when they share it."""
+    lower, upper = _clamped_edges(d)
+    cum = np.concatenate([[0], np.cumsum(d.counts)])
+    t = (d.n - 1) * np.asarray(prob, dtype=np.float64) + 0.5
+    j = np.clip(np.searchsorted(cum, t, side="right") - 1, 0, d.bins.size - 1)
+    frac = np.clip((t - cum[j]) / d.counts[j], 0.0, 1.0)
+    return lower[j] + frac * (upper[j] - lower[j])
+
+
+def _top(d) -> float:
+    """The percentile at which the histograms end, of samples or of counts (exact in both)."""
+    return d.top if isinstance(d, SeriesCounts) else float(np.percentile(d, HISTOGRAM_TOP))
+
 
 def histograms(results: dict, samples: dict, index: str = "max_gap", bins: int = 70):
     """Histogram per mode with a lognormal fit, the threshold and the share beyond it shaded (paper Fig. 7).
 
-    ``samples`` maps mode → 1-D array of the index (``max`` or ``std``), mm.
+    ``samples`` maps mode → 1-D array of the index (``max`` or ``std``), mm, or → the mode's
+    :class:`~tolerance.results.distributions.SeriesCounts` (a run without samples): the bars are then the
+    counts between the edges (:func:`counts_below`), the fit is the one of the log moments, the share beyond
+    the limit is the results' qualified count.
     """
     key, label = index_field(index), INDEX_SYMBOL[index]
     modes = list(results["modes"])
@@ -30,7 +83,7 @@ def histograms(results: dict, samples: dict, index: str = "max_gap", bins: int =
     fig = _figure(170, 50 * nrow)
     axes = _grid(fig, nrow, ncol).ravel()
     threshold = results["threshold_mm"]
-    hi = max(float(np.percentile(samples[m], 99.9)) for m in modes)
+    hi = max(_top(samples[m]) for m in modes)
     if index == "max_gap":
         hi = max(hi, 1.1 * threshold)
     edges = np.linspace(0.0, hi, bins + 1)
@@ -38,22 +91,42 @@ def histograms(results: dict, samples: dict, index: str = "max_gap", bins: int =
         width = threshold / max(1, round(bins * threshold / hi))
         edges = width * np.arange(0, int(np.ceil(hi / width)) + 1)
     for ax, mode in zip(axes, modes, strict=False):
-        x = np.asarray(samples[mode])
+        d = samples[mode]
+        counted = isinstance(d, SeriesCounts)
+        x = None if counted else np.asarray(d)
         st = results["modes"][mode][key]
         color = mode_color(mode)
-        ax.hist(x, bins=edges, density=True, color=color, alpha=0.55, linewidth=0, histtype="stepfilled")
+        if counted:  # the counts between the edges, drawn as hist draws samples
+            below = counts_below(d, edges)
+            ax.hist(edges[:-1], bins=edges, weights=np.diff(below), density=True, color=color, alpha=0.55,
+                    linewidth=0, histtype="stepfilled")
+        else:
+            ax.hist(x, bins=edges, density=True, color=color, alpha=0.55, linewidth=0, histtype="stepfilled")
         grid = np.linspace(hi / 800, hi, 400)
         mu = st["mean"]
-        fit = lognormal_density(x, grid)  # a fit on the gap's own support (> 0), not a normal one
+        # a fit on the gap's own support (> 0), not a normal one
+        if counted:
+            fit = lognormal_pdf(d.lognormal[1], d.lognormal[2], grid) if d.lognormal[0] >= 10 else None
+        else:
+            fit = lognormal_density(x, grid)
         if fit is not None:
             ax.plot(grid, fit, color="black", linewidth=0.9, label="lognormal fit")
         if index == "max_gap":
             ax.axvline(threshold, color="#b22222", linewidth=1.0, linestyle="--", label=f"limit {threshold:g} mm")
-            beyond = x > threshold
-            if beyond.any():
-                ax.hist(x[beyond], bins=edges, weights=np.full(int(beyond.sum()), 1.0 / (x.size * np.diff(edges)[0])),
-                        color="black", alpha=0.55, linewidth=0, histtype="stepfilled")
-            share = 100.0 * beyond.mean()
+            if counted:
+                n_beyond = d.n - results["modes"][mode]["qualified_count"]
+                if n_beyond > 0:
+                    tail = np.diff(np.maximum(below, counts_below(d, threshold)))
+                    ax.hist(edges[:-1], bins=edges, weights=tail / (d.n * np.diff(edges)[0]), color="black",
+                            alpha=0.55, linewidth=0, histtype="stepfilled")
+                share = 100.0 * (n_beyond / d.n)
+            else:
+                beyond = x > threshold
+                if beyond.any():
+                    ax.hist(x[beyond], bins=edges,
+                            weights=np.full(int(beyond.sum()), 1.0 / (x.size * np.diff(edges)[0])),
+                            color="black", alpha=0.55, linewidth=0, histtype="stepfilled")
+                share = 100.0 * beyond.mean()
             # beside the line, in the tail when it has room for the label (about 40 % of the axes),
             # else before the line; a white ground keeps it legible over the bars
             left = threshold > 0.6 * hi
@@ -91,7 +164,12 @@ def lognormal_density(x: np.ndarray, grid: np.ndarray):
     if pos.size < 10:
         return None
     logs = np.log(pos)
-    mu, sigma = float(logs.mean()), float(logs.std())
+    return lognormal_pdf(float(logs.mean()), float(logs.std()), grid)
+
+
+def lognormal_pdf(mu: float, sigma: float, grid: np.ndarray):
+    """Density on ``grid`` of the lognormal whose logarithm has mean ``mu`` and SD ``sigma``; None if
+    ``sigma`` is not positive (a run without samples passes the log moments of its block summaries)."""
     if not sigma > 0:
         return None
     z = (np.log(grid) - mu) / sigma
@@ -99,7 +177,9 @@ def lognormal_density(x: np.ndarray, grid: np.ndarray):
 
 
 def ecdf(results: dict, samples_max: dict, samples_std: dict | None = None, points: int = 600):
-    """Empirical CDFs of every mode on one plot (max(Δ), and σ(Δ) beside it)."""
+    """Empirical CDFs of every mode on one plot (max(Δ), and σ(Δ) beside it). A mode's samples may be its
+    :class:`~tolerance.results.distributions.SeriesCounts` (a run without samples): the quantiles are then
+    read from the counts (:func:`counts_quantiles`)."""
     panels = [("max_gap", samples_max)] + ([("std_gap", samples_std)] if samples_std is not None else [])
     fig = _figure(170, 70)
     axes = _grid(fig, 1, len(panels), top=4.0).ravel()
@@ -107,7 +187,8 @@ def ecdf(results: dict, samples_max: dict, samples_std: dict | None = None, poin
     for ax, (index, samples) in zip(axes, panels, strict=True):
         label = INDEX_SYMBOL[index]
         for mode in results["modes"]:
-            q = np.quantile(np.asarray(samples[mode]), prob)  # CDF drawn through 600 quantiles
+            d = samples[mode]  # CDF drawn through 600 quantiles
+            q = counts_quantiles(d, prob) if isinstance(d, SeriesCounts) else np.quantile(np.asarray(d), prob)
             ax.plot(q, prob, color=mode_color(mode), linewidth=1.1, label=mode)
         if index == "max_gap":
             ax.axvline(results["threshold_mm"], color="#b22222", linestyle="--", linewidth=1.0)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 __all__ = ["RESULTS", "PROVENANCE", "STUDY", "RIG", "SENSITIVITY_JSON", "VALIDATION_JSON", "SAMPLES_PARQUET",
-           "SAMPLES_CSV", "ALLOCATION_JSON", "DIFF_JSON", "SCHEMA_VERSION"]
+           "SAMPLES_CSV", "ALLOCATION_JSON", "DIFF_JSON", "DISTRIBUTIONS", "SCHEMA_VERSION"]
 
 RESULTS = "results.json"
 PROVENANCE = "provenance.json"
@@ -15,6 +15,7 @@ SENSITIVITY_JSON = "sensitivity.json"
 VALIDATION_JSON = "validation.json"
 ALLOCATION_JSON = "allocation.json"
 DIFF_JSON = "diff.json"
+DISTRIBUTIONS = "distributions.json.gz"
 
 #: Schema version of each result file; bumped whenever a key is renamed or removed.
 SCHEMA_VERSION = {
@@ -23,4 +24,5 @@ SCHEMA_VERSION = {
     VALIDATION_JSON: 3,
     ALLOCATION_JSON: 1,
     DIFF_JSON: 1,
+    DISTRIBUTIONS: 1,
 }

@@ -1,8 +1,8 @@
 """Run folders of ``tolerance run``: the writer and the loader.
 
-A run folder holds ``results.json``, ``provenance.json``, the per-rotor samples
-(Parquet or CSV), the resolved ``study.toml`` and a copy of its ``rig.toml``
-(docs/results-schema.md).
+A run folder holds ``results.json``, ``provenance.json``, the distribution data of the
+figures (``distributions.json.gz``), the per-rotor samples (Parquet or CSV, if kept), the
+resolved ``study.toml`` and a copy of its ``rig.toml`` (docs/results-schema.md).
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from pathlib import Path
 from ..errors import DataFileError, ToleranceError
 from ..quantities import INDEXES, index_field
 from ..study.study_file import load_study
+from .distributions import SeriesCounts, read_distributions, write_distributions
 from .folder import write_json
-from .names import PROVENANCE, RESULTS, RIG, SAMPLES_CSV, SAMPLES_PARQUET, STUDY
+from .names import DISTRIBUTIONS, PROVENANCE, RESULTS, RIG, SAMPLES_CSV, SAMPLES_PARQUET, STUDY
 from .output import write_folder
 from .resolved import write_inputs
 from .result_files import read_json, read_result, write_result
@@ -26,7 +27,11 @@ __all__ = ["write_run", "RunFolder", "load_run", "read_samples", "samples_file",
 
 
 def write_run(result, out_dir, *, force: bool = False, extra_files=None, shown_as=None, into=None) -> Path:
-    """Write a run folder: results, per-rotor samples, resolved study, rig, provenance.
+    """Write a run folder: results, distribution data, per-rotor samples, resolved study, rig, provenance.
+
+    The provenance written (``provenance.json`` and ``results.json``'s) is the result's with
+    ``files``: the SHA-256 and size of each file written from the run's data apart from the
+    samples (``distributions.json.gz``), which the result in memory does not have.
 
     Parameters
     ----------
@@ -51,8 +56,12 @@ def write_run(result, out_dir, *, force: bool = False, extra_files=None, shown_a
 
     def fill(tmp: Path) -> None:
         study = result.study
-        write_result(tmp, RESULTS, result.to_dict())
-        write_json(tmp / PROVENANCE, result.provenance)
+        files = {}
+        if getattr(result, "distributions", None) is not None:
+            files[DISTRIBUTIONS] = write_distributions(tmp, result.distributions, study.samples)
+        prov = {**result.provenance, "files": files}
+        write_result(tmp, RESULTS, {**result.to_dict(), "provenance": prov})
+        write_json(tmp / PROVENANCE, prov)
         chosen = getattr(result, "adaptive", None) is not None  # samples = "auto": the rotors it chose, as a number
         write_inputs(tmp, study, f"run {final.name}", final, **({"what": "the seed and the number of rotors the "
                      "adaptive procedure chose (results.json adaptive)"} if chosen else {}))
@@ -87,7 +96,8 @@ class RunFolder:
     """What a run saved, read back (for reports and validation).
 
     The per-rotor samples are read on first use (:attr:`samples`): a report whose
-    figures are cached needs only ``results.json``.
+    figures are cached needs only ``results.json``. So is the distribution data
+    (:attr:`distributions`), which a report draws its figures from when there are no samples.
     """
 
     path: Path
@@ -97,10 +107,22 @@ class RunFolder:
     rig_raw: dict
     samples_file: Path | None = None  #: the per-rotor samples file, or None if the run saved none
     extra: dict = field(default_factory=dict)
+    distributions_file: Path | None = None  #: ``distributions.json.gz``, or None (a run written before it existed)
 
     @property
     def has_samples(self) -> bool:
         return self.samples_file is not None
+
+    @cached_property
+    def distributions(self) -> dict[str, dict[str, SeriesCounts]] | None:
+        """``{mode: {index: SeriesCounts}}`` from ``distributions.json.gz``, or None without it."""
+        return read_distributions(self.distributions_file) if self.distributions_file is not None else None
+
+    def mode_counts(self, index: str) -> dict[str, SeriesCounts] | None:
+        """``{mode: SeriesCounts}`` of ``max_gap`` or ``std_gap``, or None without distribution data."""
+        if self.distributions is None:
+            return None
+        return {m: self.distributions[m][index] for m in self.results["modes"]}
 
     @cached_property
     def samples(self):
@@ -174,4 +196,6 @@ def load_run(run_dir) -> RunFolder:
         missing = [c for c in need if c not in columns]
         if missing:
             raise DataFileError(f"{run_dir}: samples file lacks column(s) {', '.join(missing)}")
-    return RunFolder(run_dir, results, provenance, study, rig_raw, found)
+    dist = run_dir / DISTRIBUTIONS
+    return RunFolder(run_dir, results, provenance, study, rig_raw, found,
+                     distributions_file=dist if dist.is_file() else None)

@@ -9,6 +9,9 @@ fixed schema per mode and index (max(Δ), σ(Δ)):
   chunking; the run's power sums follow from the rows by the binomial expansion about the
   run's mean and :func:`math.fsum` (:func:`power_sums`), so they do not depend on the order
   in which blocks are combined either;
+* **log moments**: per random block the row ``(n, Σy, C1, C2)`` of ``y = ln x`` over the block's
+  positive values, about their own mean, merged the same way (:func:`log_moments`): the
+  lognormal fit of a report's histogram without the per-rotor values;
 * **histogram**: integer counts on the fixed fine grid :func:`bin_of` (relative bin width
   2⁻¹² over every float64, no value lies beyond it), stored sparse (occupied bins only);
 * **min** and **max**, exact;
@@ -31,7 +34,7 @@ from ..quantities import INDEXES
 from .random import RNG_BLOCK
 
 __all__ = ["MANTISSA_BITS", "BIN_SHIFT", "SeriesSummary", "ModeSummary", "BlockSummary", "bin_of",
-           "summarise", "merge", "power_sums", "select", "merge_selected", "SUMMARY_BYTES_PER_BLOCK"]
+           "summarise", "merge", "power_sums", "log_moments", "select", "merge_selected", "SUMMARY_BYTES_PER_BLOCK"]
 
 #: Mantissa bits of a float64 kept in its histogram bin: a bin spans a relative width of 2⁻¹²
 #: (about 0.024 %) of its values, 4096 bins per octave.
@@ -40,8 +43,10 @@ MANTISSA_BITS = 12
 BIN_SHIFT = 52 - MANTISSA_BITS
 #: Columns of a moment row: n, Σx, C1, C2, C3, C4.
 _ROW = 6
-#: Bytes of moment rows per random block (5 modes × 2 indexes × 6 float64), for the memory guard.
-SUMMARY_BYTES_PER_BLOCK = 2 * _ROW * 8
+#: Columns of a log-moment row: n, Σy, C1, C2 of y = ln x over the positive values.
+_LOG_ROW = 4
+#: Bytes of moment and log-moment rows per random block and mode (2 indexes × 10 float64), for the memory guard.
+SUMMARY_BYTES_PER_BLOCK = 2 * (_ROW + _LOG_ROW) * 8
 
 
 def bin_of(x) -> np.ndarray:
@@ -65,6 +70,7 @@ class SeriesSummary:
     counts: np.ndarray  #: rotors per bin (int64)
     min: float
     max: float
+    log_rows: np.ndarray  #: (blocks, 4): n, Σy, C1, C2 of y = ln x over the block's positive values
 
     @property
     def n(self) -> int:
@@ -104,6 +110,21 @@ def _rows(x: np.ndarray, lo: int) -> np.ndarray:
     return np.array(out, dtype=np.float64).reshape(-1, _ROW)
 
 
+def _log_rows(x: np.ndarray) -> np.ndarray:
+    """Log-moment rows of the random blocks that ``x`` spans (a block without a positive value: zeros)."""
+    out = []
+    for a in range(0, x.size, RNG_BLOCK):
+        v = x[a : a + RNG_BLOCK]
+        y = np.log(v[v > 0])
+        if y.size == 0:
+            out.append((0.0, 0.0, 0.0, 0.0))
+            continue
+        s = float(np.sum(y))
+        d = y - s / y.size
+        out.append((y.size, s, float(np.sum(d)), float(np.sum(d * d))))
+    return np.array(out, dtype=np.float64).reshape(-1, _LOG_ROW)
+
+
 def _histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     b = bin_of(x)
     lo, hi = int(b.min()), int(b.max())
@@ -118,7 +139,7 @@ def _histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _series(x, lo: int) -> SeriesSummary:
     x = np.ascontiguousarray(x, dtype=np.float64)
     bins, counts = _histogram(x)
-    return SeriesSummary(_rows(x, lo), bins, counts, float(x.min()), float(x.max()))
+    return SeriesSummary(_rows(x, lo), bins, counts, float(x.min()), float(x.max()), _log_rows(x))
 
 
 def summarise(lo: int, res: dict, threshold: float) -> BlockSummary:
@@ -183,7 +204,8 @@ def merge(summaries: Iterable[BlockSummary]) -> BlockSummary:
             meta = (tuple(s.modes), s.threshold)
         elif (tuple(s.modes), s.threshold) != meta:
             raise ValueError("summaries of different modes or thresholds cannot be merged")
-        pieces.append((s.first, s.last, s.n, {k: (m.max_gap.rows, m.std_gap.rows) for k, m in s.modes.items()}))
+        pieces.append((s.first, s.last, s.n, {k: tuple((ser.rows, ser.log_rows) for ser in (m.max_gap, m.std_gap))
+                                              for k, m in s.modes.items()}))
         for name, m in s.modes.items():
             q, ok = counts.get(name, (0, 0))
             counts[name] = (q + m.qualified, ok + m.in_limits)
@@ -213,8 +235,9 @@ def merge(summaries: Iterable[BlockSummary]) -> BlockSummary:
         for i, index in enumerate(INDEXES):
             key = (name, index)
             bins, cnt = hist[key].sparse() if key in hist else _sparse_merge(sparse[key])
-            rows = np.concatenate([p[3][name][i] for p in pieces])
-            series[index] = SeriesSummary(rows, bins, cnt, *ext[key])
+            rows = np.concatenate([p[3][name][i][0] for p in pieces])
+            log_rows = np.concatenate([p[3][name][i][1] for p in pieces])
+            series[index] = SeriesSummary(rows, bins, cnt, *ext[key], log_rows)
         modes[name] = ModeSummary(series["max_gap"], series["std_gap"], *counts[name])
     last_piece = pieces[-1]
     return BlockSummary(pieces[0][0], last_piece[1], sum(p[2] for p in pieces), meta[1], modes)
@@ -235,6 +258,24 @@ def power_sums(rows: np.ndarray) -> tuple[int, float, tuple[float, float, float,
     t3 = c3 + 3.0 * d * c2 + 3.0 * d2 * c1 + n_b * d2 * d
     t4 = c4 + 4.0 * d * c3 + 6.0 * d2 * c2 + 4.0 * d2 * d * c1 + n_b * d2 * d2
     return n, mean, tuple(math.fsum(t) for t in (t1, t2, t3, t4))
+
+
+def log_moments(log_rows: np.ndarray) -> tuple[int, float, float]:
+    """``(n, mean, sd)`` of ``ln x`` over the positive values of a series, from its log-moment rows:
+    the mean as in :func:`power_sums`, the SD with the divisor n (ddof = 0) from the sums about it,
+    moved by the binomial expansion and added by ``math.fsum``; independent of the order of the rows.
+    ``(0, nan, nan)`` without a positive value."""
+    rows = log_rows[log_rows[:, 0] > 0]
+    if rows.shape[0] == 0:
+        return 0, math.nan, math.nan
+    n_b, s_b, c1, c2 = (rows[:, j] for j in range(_LOG_ROW))
+    n = int(math.fsum(n_b))
+    mean = math.fsum(s_b) / n
+    d = s_b / n_b - mean
+    s1 = math.fsum(c1 + n_b * d)
+    s2 = math.fsum(c2 + 2.0 * d * c1 + n_b * d * d)
+    a = s1 / n  # the residual of the mean
+    return n, mean, math.sqrt(max(s2 / n - a * a, 0.0))
 
 
 def select(res: dict, windows: dict) -> dict:
