@@ -23,6 +23,7 @@ from tolerance.analysis.adaptive import (
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
 from tolerance.report.accuracy import build_context
+from tolerance.results.distributions import distributions_bytes
 from tolerance.results.run_folder import load_run
 from tolerance.simulation.random import RNG_BLOCK
 from tolerance.study.schema import read_toml
@@ -186,6 +187,8 @@ def test_adaptive_result_is_bit_identical_to_a_fixed_run_of_h_m_rotors(tmp_path)
     # the same second pass over the same rotors: the same values kept, a few of the 2·modes·n there are
     kept = auto.provenance["second_pass"]["kept_values"]
     assert kept == fixed.provenance["second_pass"]["kept_values"] and 0 < kept < 0.05 * 4 * rec.samples
+    # and so is the distribution data of its figures (distributions.json.gz)
+    assert distributions_bytes(auto.distributions, rec.samples) == distributions_bytes(fixed.distributions, rec.samples)
     # the recorded tolerances are those of the final statistics: δ from u(y) of all h·M rotors
     for mode, st in auto.statistics.items():
         assert rec.modes[mode]["max_gap_mm"]["u"] == pytest.approx(st.max_gap.std, rel=1e-12)

@@ -20,7 +20,7 @@ from tolerance.analysis.streaming import (
 from tolerance.cli import main
 from tolerance.results.run_folder import load_run
 from tolerance.results.samples_writer import SamplesWriter
-from tolerance.simulation.block_summary import bin_of, merge, merge_selected, select, summarise
+from tolerance.simulation.block_summary import bin_of, log_moments, merge, merge_selected, select, summarise
 from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
 from tolerance.simulation.random import RNG_BLOCK
 
@@ -137,10 +137,33 @@ def test_small_samples_leave_the_interval_ends_open():
 def test_chunking_and_merge_order_change_no_bit():
     n = 5 * RNG_BLOCK + 3
     res = _fake_run(n, seed=2)
-    ref = _stream_stats(res, n, 1, 0.03)[1]
+    ref_summary, ref = _stream_stats(res, n, 1, 0.03)
     for per, shuffle in ((2, None), (3, 1), (6, 2), (1, 3)):
-        got = _stream_stats(res, n, per, 0.03, shuffle=shuffle)[1]
+        summary, got = _stream_stats(res, n, per, 0.03, shuffle=shuffle)
         assert {k: v.to_dict() for k, v in got.items()} == {k: v.to_dict() for k, v in ref.items()}
+        for name, m in summary.modes.items():  # the log moments of the lognormal fit too
+            for index in ("max_gap", "std_gap"):
+                a, b = getattr(m, index), getattr(ref_summary.modes[name], index)
+                np.testing.assert_array_equal(a.log_rows, b.log_rows)
+                assert log_moments(a.log_rows) == log_moments(b.log_rows)
+
+
+def test_log_moments_are_those_of_the_positive_values():
+    n = 3 * RNG_BLOCK + 11
+    res = _fake_run(n, seed=6)
+    mx = res["none"][0].copy()
+    mx[:RNG_BLOCK] = 0.0  # a block without a positive value, and a few more zeros
+    mx[2 * RNG_BLOCK : 2 * RNG_BLOCK + 40] = 0.0
+    res["none"] = (mx, *res["none"][1:])
+    summary = merge(summarise(lo, r, 0.03) for lo, r in _chunks(res, n, 1))
+    count, mu, sigma = log_moments(summary.modes["none"].max_gap.log_rows)
+    logs = np.log(mx[mx > 0])
+    assert count == logs.size
+    assert mu == pytest.approx(logs.mean(), rel=1e-14) and sigma == pytest.approx(logs.std(), rel=1e-12)
+    shape, _, scale = stats.lognorm.fit(mx[mx > 0], floc=0)
+    assert sigma == pytest.approx(shape, rel=1e-12) and np.exp(mu) == pytest.approx(scale, rel=1e-12)
+    zeros = merge([summarise(0, {"none": (np.zeros(50), np.zeros(50), np.ones(50, bool))}, 0.03)])
+    assert log_moments(zeros.modes["none"].max_gap.log_rows)[0] == 0
 
 
 def test_merge_refuses_gaps_overlaps_and_mixed_runs():

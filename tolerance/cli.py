@@ -279,8 +279,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the per-rotor samples file, block by block (default: as the study's "
                         "output.samples_format; parquet if it is \"none\")")
     k.add_argument("--no-keep-samples", dest="keep_samples", action="store_false",
-                   help="write no samples file: memory does not grow with --samples; the report then has no "
-                        "histograms or distribution functions")
+                   help="write no samples file: memory does not grow with --samples; the report draws its "
+                        "histograms and distribution functions from the streamed counts")
     _set_option(r)
     _memory_option(r)
     _output_options(r, quiet_help="print only the results folder")

@@ -463,13 +463,13 @@ def _figures_note(run: RunFolder) -> str:
     if run.has_samples:
         return ""
     if run.distributions_file is not None:
-        return (f"This run kept no per-rotor samples. Its histograms and distribution functions are drawn from the "
-                f"streamed counts ({DISTRIBUTIONS}): the merged fine histograms of the block summaries (bins 2⁻¹² "
-                "≈ 0.024 % wide relative to their values; methods §7.8), not from samples. A bar holds the counts "
-                "between its edges, exact but for the one fine bin at each edge, whose count is shared out in "
-                "proportion; each CDF point lies within the fine bins of its neighbouring ranks. The axis range "
-                "(p99.9), the lognormal fit (from the log moments of the summaries), the share beyond the limit "
-                "and every statistic are exact, as with samples.")
+        return (f"This run kept no per-rotor samples: its histograms and distribution functions are drawn from the "
+                f"streamed counts ({DISTRIBUTIONS}), the merged histograms of the block summaries on a fine grid "
+                "(bins 2⁻¹² ≈ 0.024 % wide relative to their values; methods §7.8), not from samples. The bins are "
+                "those the samples would give; a bar is exact but for the fine bin at each of its edges, whose count "
+                "is shared out in proportion; a CDF point lies within the fine bins of its ranks. The lognormal fit "
+                "(from the log moments of the summaries), the share beyond the limit and every statistic are those "
+                "of the samples.")
     return ("This run saved no per-rotor samples and no distribution data (a folder written before "
             f"{DISTRIBUTIONS} existed), so the histograms and distribution functions cannot be drawn without "
             "recomputing; re-run it with its study.toml.")

@@ -20,7 +20,7 @@ from .plotting import grid as _grid
 from .plotting import mode_color, to_svg
 from .plotting import style as _style
 
-__all__ = ["histograms", "ecdf", "qualified_rates", "decline_rates", "to_svg", "lognormal_density", "lognormal_pdf",
+__all__ = ["histograms", "histogram_edges", "ecdf", "qualified_rates", "decline_rates", "to_svg", "lognormal_density", "lognormal_pdf",
            "counts_below", "counts_quantiles"]
 
 
@@ -68,6 +68,19 @@ def _top(d) -> float:
     return d.top if isinstance(d, SeriesCounts) else float(np.percentile(d, HISTOGRAM_TOP))
 
 
+def histogram_edges(threshold: float, tops, index: str, bins: int) -> tuple[float, np.ndarray]:
+    """``(hi, edges)`` of the histograms: the axis ends at the largest of the modes' ``tops`` (their
+    p99.9; for max(Δ) at least 1.1 × the limit), ``bins`` equal bins, for max(Δ) with the limit on an edge."""
+    hi = max(tops)
+    if index == "max_gap":
+        hi = max(hi, 1.1 * threshold)
+    edges = np.linspace(0.0, hi, bins + 1)
+    if index == "max_gap" and 0 < threshold < hi:  # the limit on a bin edge: the shaded tail starts at it
+        width = threshold / max(1, round(bins * threshold / hi))
+        edges = width * np.arange(0, int(np.ceil(hi / width)) + 1)
+    return hi, edges
+
+
 def histograms(results: dict, samples: dict, index: str = "max_gap", bins: int = 70):
     """Histogram per mode with a lognormal fit, the threshold and the share beyond it shaded (paper Fig. 7).
 
@@ -83,13 +96,7 @@ def histograms(results: dict, samples: dict, index: str = "max_gap", bins: int =
     fig = _figure(170, 50 * nrow)
     axes = _grid(fig, nrow, ncol).ravel()
     threshold = results["threshold_mm"]
-    hi = max(_top(samples[m]) for m in modes)
-    if index == "max_gap":
-        hi = max(hi, 1.1 * threshold)
-    edges = np.linspace(0.0, hi, bins + 1)
-    if index == "max_gap" and 0 < threshold < hi:  # the limit on a bin edge: the shaded tail starts at it
-        width = threshold / max(1, round(bins * threshold / hi))
-        edges = width * np.arange(0, int(np.ceil(hi / width)) + 1)
+    hi, edges = histogram_edges(threshold, [_top(samples[m]) for m in modes], index, bins)
     for ax, mode in zip(axes, modes, strict=False):
         d = samples[mode]
         counted = isinstance(d, SeriesCounts)
