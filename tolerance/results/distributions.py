@@ -3,8 +3,9 @@
 Per mode and index, what a report's histograms and CDFs need when the run kept no per-rotor
 samples, as the streaming statistics computed it from the merged block summaries (methods §7.8):
 the merged fine histogram (integer counts in the occupied bins of a fixed float64 grid), n, min,
-max, the exact p99.9 (``top``) and the lognormal fit. It is gzip-compressed JSON (the gzip header without a
-time stamp), so that the same run writes the same bytes; its SHA-256 is in ``provenance.files``.
+max, the exact p99.9 (``top``) and the lognormal fit. It is gzip-compressed JSON (the gzip header
+without a time stamp), so that the same run writes the same bytes; its SHA-256 is in
+``provenance.files``.
 
 The grid: with ``m`` = ``grid.mantissa_bits``, bin ``b`` holds the float64 values whose
 order-preserving 64-bit key (the bits as a signed integer, all but the sign bit flipped for a
@@ -97,9 +98,9 @@ def read_distributions(path) -> dict[str, dict[str, SeriesCounts]]:
     if doc.get("histogram_top_pct") != HISTOGRAM_TOP:
         raise DataFileError(f"{path}: holds the {doc.get('histogram_top_pct')}th percentile, not the "
                             f"{HISTOGRAM_TOP:g}th the report's histograms end at; re-run with 'tolerance run'")
-    bits = int(doc["grid"]["mantissa_bits"])
     out = {}
     try:
+        bits = int(doc["grid"]["mantissa_bits"])
         for mode, per in doc["modes"].items():
             out[mode] = {}
             for index in INDEXES:
