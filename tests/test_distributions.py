@@ -155,4 +155,4 @@ def test_a_folder_without_distribution_data_says_why_it_has_fewer_figures(tmp_pa
     assert names == ["decline.svg", "qualified.svg"] and "no distribution data" in html
     (out / "distributions.json.gz").write_bytes(b"not gzip")
     with pytest.raises(DataFileError, match="distribution data cannot be read"):
-        load_run(out).distributions
+        _ = load_run(out).distributions

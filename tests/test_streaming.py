@@ -20,7 +20,14 @@ from tolerance.analysis.streaming import (
 from tolerance.cli import main
 from tolerance.results.run_folder import load_run
 from tolerance.results.samples_writer import SamplesWriter
-from tolerance.simulation.block_summary import bin_of, log_moments, merge, merge_selected, select, summarise
+from tolerance.simulation.block_summary import (
+    bin_of,
+    log_moments,
+    merge,
+    merge_selected,
+    select,
+    summarise,
+)
 from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
 from tolerance.simulation.random import RNG_BLOCK
 

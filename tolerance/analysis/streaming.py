@@ -25,7 +25,13 @@ import math
 import numpy as np
 
 from ..quantities import HISTOGRAM_TOP, INDEXES, UPPER_KINDS
-from ..simulation.block_summary import MANTISSA_BITS, BlockSummary, SeriesSummary, log_moments, power_sums
+from ..simulation.block_summary import (
+    MANTISSA_BITS,
+    BlockSummary,
+    SeriesSummary,
+    log_moments,
+    power_sums,
+)
 from .capability import P_UPPER, capability_of, quantile_interval_ranks
 from .estimators import normal_quantile, t_quantile, wilson_interval
 from .statistics import IndexStatistics, ModeStatistics, with_declines
