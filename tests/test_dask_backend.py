@@ -19,6 +19,7 @@ distributed = pytest.importorskip("distributed")
 from tolerance.analysis.accuracy import run_study  # noqa: E402
 from tolerance.cli import main  # noqa: E402
 from tolerance.errors import ClusterError  # noqa: E402
+from tolerance.results.distributions import distributions_bytes  # noqa: E402
 from tolerance.simulation import backends  # noqa: E402
 from tolerance.simulation import monte_carlo as mc_module  # noqa: E402
 from tolerance.simulation.backends import (  # noqa: E402
@@ -180,6 +181,8 @@ def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
         assert dict(os.environ) == environ  # a started cluster's nannies leave no OMP_NUM_THREADS=1 … behind
         _same(local.per_rotor, res.per_rotor)
         assert res.to_dict()["modes"] == local.to_dict()["modes"]
+        # the summaries were made on the workers: the report's distribution data is the same file
+        assert distributions_bytes(res.distributions, SAMPLES) == distributions_bytes(local.distributions, SAMPLES)
         prov = res.provenance["backend"]
         assert prov["kind"] == "dask" and prov["cluster"] == cluster
         assert prov["workers"] == (2 if cluster == str(f) else 1)
