@@ -98,20 +98,40 @@ class BlockSummary:
     modes: dict[str, ModeSummary]
 
 
+def _block_sums(v: np.ndarray) -> tuple:
+    """Per random block (the rows of ``v``, ``(blocks, rotors)``): n, Σv and the central sums
+    Σd, Σd², Σd³, Σd⁴ about the block's own mean. A reduction along a contiguous row is the
+    same pairwise summation as ``np.sum`` of that row alone, so every number equals the
+    block-by-block sums."""
+    s = v.sum(axis=1)
+    d = v - (s / v.shape[1])[:, None]
+    d2 = d * d
+    return s, d.sum(axis=1), d2.sum(axis=1), (d2 * d).sum(axis=1), (d2 * d2).sum(axis=1)
+
+
 def _rows(x: np.ndarray, lo: int) -> np.ndarray:
     """Moment rows of the random blocks that ``x`` (rotors from ``lo``, a block start) spans."""
-    out = []
-    for a in range(0, x.size, RNG_BLOCK):
-        v = x[a : a + RNG_BLOCK]
-        s = float(np.sum(v))
-        d = v - s / v.size
-        d2 = d * d
-        out.append((v.size, s, float(np.sum(d)), float(np.sum(d2)), float(np.sum(d2 * d)), float(np.sum(d2 * d2))))
-    return np.array(out, dtype=np.float64).reshape(-1, _ROW)
+    full = x.size // RNG_BLOCK * RNG_BLOCK
+    parts = []
+    for v in (x[:full].reshape(-1, RNG_BLOCK), x[full:].reshape(1, -1)):  # whole blocks, then a partial one
+        if v.size:
+            parts.append(np.column_stack([np.full(v.shape[0], float(v.shape[1])), *_block_sums(v)]))
+    return np.concatenate(parts).reshape(-1, _ROW) if parts else np.zeros((0, _ROW))
 
 
 def _log_rows(x: np.ndarray) -> np.ndarray:
     """Log-moment rows of the random blocks that ``x`` spans (a block without a positive value: zeros)."""
+    if x.size and x.min() > 0:  # every value positive (the gaps of a docking): whole blocks at once
+        y = np.log(x)
+        full = y.size // RNG_BLOCK * RNG_BLOCK
+        parts = []
+        for v in (y[:full].reshape(-1, RNG_BLOCK), y[full:].reshape(1, -1)):
+            if v.size:
+                s = v.sum(axis=1)
+                d = v - (s / v.shape[1])[:, None]
+                parts.append(np.column_stack([np.full(v.shape[0], float(v.shape[1])), s, d.sum(axis=1),
+                                              (d * d).sum(axis=1)]))
+        return np.concatenate(parts).reshape(-1, _LOG_ROW)
     out = []
     for a in range(0, x.size, RNG_BLOCK):
         v = x[a : a + RNG_BLOCK]
