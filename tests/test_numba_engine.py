@@ -135,3 +135,30 @@ def test_run_study_records_threads_and_versions_are_cached(paper_study):
     v = package_versions()
     v["numpy"] = "changed"
     assert package_versions()["numpy"] == np.__version__  # a copy each call
+
+
+@pytest.mark.parametrize("gap", ["axial", "distance"])
+@pytest.mark.parametrize("per_rotor", [False, True], ids=["rig-static", "per-rotor-static-known"])
+def test_pose_output_agrees_with_numpy(rig, scenario, gap, per_rotor):
+    """``pose=True``: the fourth element [E[2,3], E[2,1], −E[2,0]] agrees with the NumPy engine's as the gaps
+    do (≤ 1e-12 mm, rad), serial and parallel alike; the first three elements keep every bit."""
+    n = 400
+    tT, dq = _inputs(rig, scenario, n=n, seed=3)
+    comp = Compensation(0.73, 0.60)
+    opts = ModelOptions(gap=gap)
+    kw = {}
+    if per_rotor:  # as a sensitivity design docks its rows: per-row static errors, known to the compensator
+        rng = np.random.default_rng(2)
+        static = rig.static_errors * (1 + 0.5 * rng.standard_normal((n, 30)))
+        kw = dict(static=static, known=static + 1e-4 * rng.standard_normal((n, 30)) * (static != 0))
+    ref = simulate_dockings(rig, scenario, MODES, comp, opts, tT, dq, pose=True, **kw)
+    plain = simulate_dockings_numba(rig, scenario, MODES, comp, opts, tT, dq, **kw)
+    for parallel in (False, True):
+        got = simulate_dockings_numba(rig, scenario, MODES, comp, opts, tT, dq, pose=True, parallel=parallel, **kw)
+        for mode in ref:
+            assert len(got[mode]) == 4 and got[mode][3].shape == (n, 3)
+            np.testing.assert_allclose(got[mode][3], ref[mode][3], rtol=0, atol=1e-12, err_msg=f"{mode} pose")
+            for x, y in zip(got[mode][:3], plain[mode], strict=True):
+                np.testing.assert_array_equal(x, y)
+    assert all(len(v) == 3 for v in plain.values())
+    assert np.ptp(ref["none"][3][:, 0]) > 1e-3  # dz varies over the rotors: the comparison compares something

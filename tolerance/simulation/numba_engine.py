@@ -89,9 +89,10 @@ _N_VECS = 4  # scratch 6-vectors per work set
 
 @njit(cache=True, fastmath=False)
 def _execute(q, U, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
-             el, eps, M, E, g, out_max, out_std, out_ok, mi, r, fm):
+             el, eps, M, E, g, out_max, out_std, out_ok, want_pose, out_pose, mi, r, fm):
     """Executed pose of command ``q`` (tails ``U``, pose ``T``) with the true static
-    errors and the rotor's motion errors ``dqr``; gap indexes into ``out_*[mi, r]``."""
+    errors and the rotor's motion errors ``dqr``; gap indexes into ``out_*[mi, r]``, and
+    with ``want_pose`` the pose components ``[E[2,3], E[2,1], −E[2,0]]`` into ``out_pose[mi, r]``."""
     n = el.shape[0]
     for i in range(n):
         for c in range(6):
@@ -124,6 +125,10 @@ def _execute(q, U, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
                 v = ((E[i, 0] * px + E[i, 2] * pz) + (E[i, 1] * py + E[i, 3])) - pts[j, i]
                 s += v * v
             g[j] = math.sqrt(s)
+    if want_pose:  # row 2 of E is formed in both branches
+        out_pose[mi, r, 0] = E[2, 3]
+        out_pose[mi, r, 1] = E[2, 1]
+        out_pose[mi, r, 2] = -E[2, 0]
     mx = g[0]
     for j in range(1, npts):
         if g[j] > mx:
@@ -144,7 +149,7 @@ def _execute(q, U, T, Ti, dqr, e_static, mcols, limits, pts, gap_kind,
 @njit(cache=True, fastmath=False)
 def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
            gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
-           Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok):
+           Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, want_pose, out_pose):
     """All modes of rotor ``r`` (work arrays: Mt, A, U0, U, Q, V, el, Ab, g)."""
     n = nominal.shape[0]
     ek = e_known[r % e_known.shape[0]]  # (n, 6): one row per rotor, or one for all
@@ -166,7 +171,7 @@ def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, lim
         kind = mode_kind[mi]
         if kind == 0:
             _execute(q0, U0, T0, Ti, dqr, es, mcols, limits, pts, gap_kind,
-                     el, eps, S1, E, g, out_max, out_std, out_ok, mi, r, fm)
+                     el, eps, S1, E, g, out_max, out_std, out_ok, want_pose, out_pose, mi, r, fm)
         elif kind == 1:
             # Eq. 13: J_q(q0) (columns Ad⁻¹(U_i)·D_i[:, slot]) augmented with ε_s(q0)
             for i in range(n):
@@ -181,7 +186,7 @@ def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, lim
                 q[i] = q0[i] - kappa * x[i]
             tails(q, nominal, slots, lc, A, U, T, fm)
             _execute(q, U, T, Ti, dqr, es, mcols, limits, pts, gap_kind,
-                     el, eps, S1, E, g, out_max, out_std, out_ok, mi, r, fm)
+                     el, eps, S1, E, g, out_max, out_std, out_ok, want_pose, out_pose, mi, r, fm)
 
     if k_max > 0:
         # Eqs. 14-15, one nested iteration chain serving every II-K
@@ -208,7 +213,7 @@ def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, lim
             for mi in range(n_modes):
                 if mode_kind[mi] == 2 and mode_iter[mi] == k:
                     _execute(q, Uc, T, Ti, dqr, es, mcols, limits, pts, gap_kind,
-                             el, x, S1, E, g, out_max, out_std, out_ok, mi, r, fm)
+                             el, x, S1, E, g, out_max, out_std, out_ok, want_pose, out_pose, mi, r, fm)
             if k < k_max:
                 end_frame_error(Uc, ek, eps)
 
@@ -216,19 +221,19 @@ def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, lim
 @njit(cache=True, fastmath=False)
 def _run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits,
                pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
-               Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok):
+               Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, want_pose, out_pose):
     """Rotors ``lo .. hi-1`` with work set ``c`` (one set per concurrently running loop)."""
     Mtc, Ac, U0c, Uc, Qc, Vc, elc, Abc, gc = Mt[c], A[c], U0[c], U[c], Q[c], V[c], el[c], Ab[c], g[c]
     for r in range(lo, hi):
         _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
                gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
-               Mtc, Ac, U0c, Uc, Qc, Vc, elc, Abc, gc, out_max, out_std, out_ok)
+               Mtc, Ac, U0c, Uc, Qc, Vc, elc, Abc, gc, out_max, out_std, out_ok, want_pose, out_pose)
 
 
 @njit(cache=True, fastmath=False)
 def _run_serial(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
                 gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
-                Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, chunk):
+                Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, want_pose, out_pose, chunk):
     """Every rotor in order, with work set 0 (``chunk`` is not used: one loop)."""
     _run_range(0, tT.shape[0], 0, borrow(tT), borrow(dq), borrow(nominal), borrow(slots),
                borrow(lc), borrow(mcols), borrow(e_known), borrow(e_static), borrow(ikc),
@@ -236,13 +241,13 @@ def _run_serial(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, l
                borrow(mode_iter), kappa, lam, k_max, need_eps0, fm,
                borrow(Mt), borrow(A), borrow(U0), borrow(U), borrow(Q), borrow(V),
                borrow(el), borrow(Ab), borrow(g), borrow(out_max), borrow(out_std),
-               borrow(out_ok))
+               borrow(out_ok), want_pose, borrow(out_pose))
 
 
 @njit(cache=True, fastmath=False, parallel=True)
 def _run_parallel(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
                   gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
-                  Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, chunk):
+                  Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok, want_pose, out_pose, chunk):
     """Chunks of ``chunk`` rotors spread over numba's threads, chunk ``c`` with work set
     ``c``. (The gufunc numba builds for the ``prange`` body sees unmanaged arrays.)"""
     N = tT.shape[0]
@@ -250,7 +255,8 @@ def _run_parallel(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
         lo = c * chunk
         _run_range(lo, min(N, lo + chunk), c, tT, dq, nominal, slots, lc, mcols, e_known,
                    e_static, ikc, Rh, limits, pts, gap_kind, mode_kind, mode_iter, kappa, lam,
-                   k_max, need_eps0, fm, Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok)
+                   k_max, need_eps0, fm, Mt, A, U0, U, Q, V, el, Ab, g, out_max, out_std, out_ok,
+                   want_pose, out_pose)
 
 
 # --------------------------------------------------------------------------- public
@@ -277,15 +283,19 @@ def simulate_dockings_numba(
     *,
     static=None,
     known=None,
+    pose: bool = False,
     parallel: bool = False,
 ):
     """Compiled twin of :func:`tolerance.simulation.numpy_engine.simulate_dockings`.
 
     Same arguments and return value: ``{mode name: (max (N,), std (N,), in_limits
     (N,) bool)}``; ``static`` (true static errors) and ``known`` (what the compensator
-    knows) are ``(5n,)`` or per rotor ``(N, 5n)``, by default the rig's. ``parallel=True`` spreads rotors over numba's threads (as many as
-    ``numba.get_num_threads()`` of the calling thread); the results are
-    bit-identical to the serial loop.
+    knows) are ``(5n,)`` or per rotor ``(N, 5n)``, by default the rig's. ``pose=True``
+    adds, as the NumPy engine does, a fourth element ``(N, 3)`` per mode:
+    ``[E[2,3], E[2,1], −E[2,0]]`` of ``E = tT⁻¹·T_actual`` (dz in mm, the tilts about x
+    and y in rad); it does not change the other three. ``parallel=True`` spreads rotors
+    over numba's threads (as many as ``numba.get_num_threads()`` of the calling thread);
+    the results are bit-identical to the serial loop.
 
     Raises
     ------
@@ -340,6 +350,7 @@ def simulate_dockings_numba(
     out_max = np.empty((n_modes, N))
     out_std = np.empty((n_modes, N))
     out_ok = np.empty((n_modes, N), dtype=np.bool_)
+    out_pose = np.empty((n_modes, N if pose else 0, 3))  # never touched without ``pose``
     if n_modes and N:
         chunk = _PAR_CHUNK if parallel else N
         w = -(-N // chunk)  # one set of work arrays per chunk
@@ -359,7 +370,9 @@ def simulate_dockings_numba(
              _GAP_KINDS[options.gap], mode_kind, mode_iter, float(comp.kappa), float(comp.lam),
              k_max, need_eps0, matmul_uses_fma())
             + work
-            + (out_max, out_std, out_ok, chunk)
+            + (out_max, out_std, out_ok, bool(pose), out_pose, chunk)
         )
         (_run_parallel if parallel else _run_serial)(*args)
+    if pose:
+        return {m.name: (out_max[i], out_std[i], out_ok[i], out_pose[i]) for i, m in enumerate(modes)}
     return {m.name: (out_max[i], out_std[i], out_ok[i]) for i, m in enumerate(modes)}
