@@ -298,7 +298,17 @@ def _parser() -> argparse.ArgumentParser:
                     help="Sobol base samples (a power of two) or Morris trajectories (overrides the study)")
     sp.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
     sp.add_argument("--workers", type=_bounded(_MAX_WORKERS, "processes"), default=None, metavar="W",
-                    help="processes for the SALib analyses (default: the machine's cores; numbers do not change)")
+                    help="processes that dock the design's rows and run the SALib analyses (default: the machine's "
+                         "cores, at most one per analysis; 1 with --cluster; numbers do not change)")
+    sp.add_argument("--threads", type=_bounded(_MAX_THREADS, "threads"), metavar="T",
+                    help="numba threads when one process docks the rows (--workers 1; default: all cores; numbers "
+                         "do not change)")
+    sp.add_argument("--engine", choices=("auto", "numpy", "numba"), default="auto",
+                    help="engine that docks the design's rows (default auto: the compiled one where it applies)")
+    sp.add_argument("--cluster", type=_cluster, metavar="C",
+                    help="run the rows and the analyses on Dask: local[:N] starts N local workers; tcp://HOST:PORT, "
+                         "tls://HOST:PORT or a scheduler file reaches a running cluster (docs/cluster.md; numbers "
+                         "do not change)")
     sp.add_argument("--top", type=_positive_int, default=8, metavar="K", help="contributors printed per output (default 8)")
     _set_option(sp)
     _memory_option(sp)
@@ -393,10 +403,15 @@ def _cmd_sensitivity(args) -> int:
     su = setup(_load_study(args), method=args.method, samples=args.samples, seed=args.seed)  # validate first
     _refuse_drawn_overrides(args, su)
     out = _output_dir(args, f"{su.study.name}-{su.method}")
-    workers = args.workers or max(1, min(os.cpu_count() or 1, len(su.modes) * len(su.outputs)))
+    if args.workers is not None:
+        workers = args.workers  # with --cluster, anything but 1 is refused (one line) before any work
+    else:
+        workers = 1 if args.cluster is not None else max(1, min(os.cpu_count() or 1, len(su.modes) * len(su.outputs)))
+    _compile_note(args, args.engine, su.study.options, su.study.rig)
     with _Bars(_progress(args), su.study.name) as bars:
         result = run_sensitivity(su, workers=workers, progress=bars.stage_callback, command=args.command_line,
-                                 max_memory=args.max_memory)
+                                 max_memory=args.max_memory, cluster=args.cluster, engine=args.engine,
+                                 threads=args.threads)
     errors: list[str] = []
     write_sensitivity(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     print(out if args.quiet else result.summary(top=args.top))

@@ -10,7 +10,10 @@ context manager: leaving it cancels what is still running and closes what it ope
   ``ProcessPoolExecutor`` (the behaviour of the runs before backends existed).
 * :class:`DaskBackend` — the jobs as ``dask.distributed`` tasks. An argument that is the
   same object in every job (the run's :class:`~tolerance.simulation.monte_carlo.BlockTask`)
-  is scattered to the workers once, not pickled into every task. Results are fetched in
+  is scattered to the workers once, not pickled into every task. Any other argument travels
+  in its task (a job's rows of a sensitivity design, ~16 MB for 64k rows of 30 inputs): the
+  scheduler keeps it with the task, so that a task of a lost worker can run again elsewhere
+  (data scattered to one worker would be lost with that worker). Results are fetched in
   job order (a finished task's result waits on its worker until it is its turn), so the
   client holds one result at a time. A task of a lost worker is run again elsewhere by
   the scheduler; a job is a pure function of its arguments (random blocks regenerated
@@ -27,6 +30,7 @@ from __future__ import annotations
 import json
 import os
 import uuid
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -224,8 +228,10 @@ class DaskBackend(Backend):
         run = f"{getattr(fn, '__name__', 'job')}-{uuid.uuid4().hex[:12]}"
         futures = []
         try:
-            for i, job in enumerate(self._shared(jobs)):
-                futures.append(self.client.submit(fn, *job, key=f"{run}-{i}"))
+            with warnings.catch_warnings():  # a task that carries its rows: as intended (see the module docstring)
+                warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
+                for i, job in enumerate(self._shared(jobs)):
+                    futures.append(self.client.submit(fn, *job, key=f"{run}-{i}"))
             self._live.update(futures)
             position = {f.key: i for i, f in enumerate(futures)}
             done: set[int] = set()

@@ -5,8 +5,10 @@ A sensitivity study is a study file with a ``[sensitivity]`` table
 static, 6 motion) — or, optionally, one of the six fixed-part pose offsets — with a
 distribution derived from its tolerance ±t. SALib makes the design on the unit
 hypercube; :meth:`Input.ppf` maps each column to the input's distribution; the
-design's rows are docked by the same vectorised engine as the Monte Carlo (one row =
-one rotor); SALib estimates the indices.
+design's rows are docked by the same engine as the Monte Carlo (one row = one rotor;
+the compiled kernel where it applies) on the same backend (this process, worker
+processes or a Dask cluster, :mod:`tolerance.simulation.backends`); SALib estimates the
+indices, one analysis per mode and output, as jobs of that backend too.
 
 Model evaluation per row: the static errors not listed as inputs keep the rig's
 values (× the study's static_scale); motion errors not listed are zero; the
@@ -21,9 +23,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from contextlib import closing
 
 import numpy as np
 
+from ...simulation.backends import open_backend
+from ...simulation.engines import resolve_engine
 from ...simulation.memory import check_memory, design_bytes
 from ..provenance import Clock, provenance
 from .design import SensitivitySetup, draw_rows, salib_seed, sample, setup
@@ -33,13 +38,22 @@ from .reliability import reliability
 from .result import SensitivityResult
 from .sobol import analyse_sobol, sobol_entry
 
-__all__ = ["run_sensitivity"]
+__all__ = ["run_sensitivity", "analyse"]
+
+
+def analyse(method: str, *args):
+    """One SALib analysis (one mode and output) as a job of a backend: :func:`analyse_sobol` or
+    :func:`analyse_morris` of ``args``. Top level, so that a worker process or a Dask worker runs it;
+    its arguments are separate so that those shared by every job (SALib's problem, Morris's
+    design) are sent to a Dask cluster once."""
+    return (analyse_sobol if method == "sobol" else analyse_morris)(args)
 
 
 def run_sensitivity(
     study, *, method: str | None = None, samples: int | None = None, seed: int | None = None,
     workers: int = 1, progress: Callable[[str, int, int], None] | None = None, model=None,
-    command: list[str] | None = None, max_memory: int | None = None,
+    command: list[str] | None = None, max_memory: int | None = None, cluster=None, client=None,
+    engine: str = "auto", threads: int | None = None,
 ) -> SensitivityResult:
     """Run a Sobol or Morris sensitivity study; returns a :class:`SensitivityResult`.
 
@@ -47,27 +61,65 @@ def run_sensitivity(
     :class:`SensitivitySetup` from :func:`setup` (then the overrides are ignored).
     ``model(X) -> {mode: {output: (N,)}}`` replaces the docking model (for checks
     against functions with known indices, e.g. Ishigami); the default is
-    :func:`evaluate`. ``workers`` processes run the SALib analyses (the numbers do not
-    change). ``progress(stage, advance, total)`` is called as design rows are docked
-    (stage ``"model"``) and as outputs are analysed (stage ``"analysis"``).
+    :func:`evaluate`. ``progress(stage, advance, total)`` is called as design rows are
+    docked (stage ``"model"``, after each job) and as outputs are analysed (stage
+    ``"analysis"``).
+
+    Where the work runs, as for :func:`~tolerance.analysis.accuracy.run_study`: ``workers``
+    local processes (default: this process), or ``cluster`` (``"local"``, ``"local:N"``,
+    ``"tcp://HOST:PORT"``, ``"tls://HOST:PORT"``, a scheduler file or a cluster object) or
+    ``client`` (a ``distributed.Client``, left open) for a Dask cluster; ``workers`` and
+    ``cluster`` exclude each other (:class:`~tolerance.errors.ClusterError`, before any work).
+    Both the design's rows and the SALib analyses run there. ``engine`` (``auto``, ``numpy``,
+    ``numba``) docks the rows; ``threads`` are the compiled kernel's threads in a single local
+    process (worker processes and Dask tasks run one). None of these change the numbers, but
+    the engine, whose gaps differ from the NumPy engine's by ≲1e-13 mm (methods §6.5).
     """
     su = study if isinstance(study, SensitivitySetup) else setup(study, method=method, samples=samples, seed=seed)
+    used_engine = resolve_engine(su.study.options, engine, su.study.rig) if model is None else None
     check_memory(design_bytes(su.rows, len(su.inputs), len(su.modes) * len(su.outputs)),
                  what=f"a {su.method} design of {su.rows:,} rows", limit=max_memory,
                  options="use a smaller design (--samples) or fewer modes and outputs")
     clock = Clock()
+    with open_backend(workers=workers, cluster=cluster, client=client) as backend:  # reached before any work
+        used_threads = backend.kernel_threads(used_engine or "numpy", threads)
+        backend_info = backend.describe()
+        t_open = clock.elapsed()
+        indices, lin, Y, timing = _run(su, backend, model, engine, used_threads, progress, clock, t_open)
+    timing["total"] = round(clock.elapsed(), 4)
+    prov = provenance(
+        su.study, clock, command=command, versions=("SALib",),
+        rig_file=os.path.normpath(su.study.rig.source) if su.study.rig.source else None,
+        rig_sha256=su.study.rig.sha256,
+        seed=su.seed,
+        seed_source=su.seed_source,
+        salib_seed=salib_seed(su.seed),
+        sampler=("SALib.sample.sobol.sample(scramble=True)" if su.method == "sobol"
+                 else f"SALib.sample.morris.sample(num_levels={su.levels})"),
+        analyzer=f"SALib.analyze.{su.method}.analyze(num_resamples={su.bootstrap}, conf_level={su.confidence})",
+        engine=used_engine,  # None: the rows went to a model function, not to an engine
+        workers=workers,
+        threads=used_threads,
+        backend=backend_info,
+    )
+    outside = {m.name: int(Y[m.name].get("_outside_limits", 0)) for m in su.modes}
+    return SensitivityResult(su, indices, lin, timing, prov, outside)
+
+
+def _run(su: SensitivitySetup, backend, model, engine: str, threads: int, progress, clock: Clock, t_open: float):
+    """Design, model and analyses on ``backend``: ``(indices, linear, Y, timing)``."""
     problem = su.problem
     U, X = sample(su)
-    t_sample = clock.elapsed()
+    t_sample = clock.elapsed() - t_open
 
     n_rows = X.shape[0]
     model_progress = (lambda n: progress("model", n, n_rows)) if progress is not None else None
     if model is None:
-        Y = evaluate(su, X, progress=model_progress)
+        Y = evaluate(su, X, engine=engine, threads=threads, backend=backend, progress=model_progress)
     else:
         Y = model(X)
-    lin = linear_contributions(su) if su.method == "sobol" and model is None else {}
-    t_model = clock.elapsed() - t_sample
+    lin = linear_contributions(su, engine=engine) if su.method == "sobol" and model is None else {}
+    t_model = clock.elapsed() - t_open - t_sample
 
     jobs, keys = [], []
     indices: dict = {m.name: dict.fromkeys(su.outputs) for m in su.modes}  # keeps the study's order
@@ -79,52 +131,24 @@ def run_sensitivity(
                 continue
             keys.append((m.name, o))
             if su.method == "sobol":
-                jobs.append((problem, y, su.second_order, su.bootstrap, su.confidence, salib_seed(su.seed),
+                jobs.append(("sobol", problem, y, su.second_order, su.bootstrap, su.confidence, salib_seed(su.seed),
                              su.design_size))
             else:
-                jobs.append((problem, U, y, su.bootstrap, su.confidence, su.levels, salib_seed(su.seed)))
-    fn = analyse_sobol if su.method == "sobol" else analyse_morris
-    results = []
-
-    def done(r):
-        results.append(r)
-        if progress is not None:
-            progress("analysis", 1, len(jobs))
-
-    if workers > 1 and len(jobs) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for r in pool.map(fn, jobs):
-                done(r)
-    else:
-        for job in jobs:
-            done(fn(job))
+                jobs.append(("morris", problem, U, y, su.bootstrap, su.confidence, su.levels, salib_seed(su.seed)))
     counted = draw_rows(su)
-    for (mode, o), r in zip(keys, results, strict=True):
-        y = Y[mode][o]
-        if su.method == "sobol":
-            si, conv, notes = r
-            indices[mode][o] = {**sobol_entry(su, mode, o, y, si, conv, lin.get(mode, {}).get(o)),
-                                "salib_warnings": notes}
-        else:
-            indices[mode][o] = morris_entry(su, y, r)
-        indices[mode][o]["reliability"] = reliability(y, counted)
-    t_analysis = clock.elapsed() - t_sample - t_model
+    with closing(backend.map_ordered(analyse, jobs)) as results:  # in job order, on every backend
+        for (mode, o), r in zip(keys, results, strict=True):
+            y = Y[mode][o]
+            if su.method == "sobol":
+                si, conv, notes = r
+                indices[mode][o] = {**sobol_entry(su, mode, o, y, si, conv, lin.get(mode, {}).get(o)),
+                                    "salib_warnings": notes}
+            else:
+                indices[mode][o] = morris_entry(su, y, r)
+            indices[mode][o]["reliability"] = reliability(y, counted)
+            if progress is not None:
+                progress("analysis", 1, len(jobs))
+    t_analysis = clock.elapsed() - t_open - t_sample - t_model
     timing = {"sampling": round(t_sample, 4), "model": round(t_model, 4), "analysis": round(t_analysis, 4),
-              "total": round(clock.elapsed(), 4), "analyses": len(jobs), "outputs": len(su.modes) * len(su.outputs)}
-    prov = provenance(
-        su.study, clock, command=command, versions=("SALib",),
-        rig_file=os.path.normpath(su.study.rig.source) if su.study.rig.source else None,
-        rig_sha256=su.study.rig.sha256,
-        seed=su.seed,
-        seed_source=su.seed_source,
-        salib_seed=salib_seed(su.seed),
-        sampler=("SALib.sample.sobol.sample(scramble=True)" if su.method == "sobol"
-                 else f"SALib.sample.morris.sample(num_levels={su.levels})"),
-        analyzer=f"SALib.analyze.{su.method}.analyze(num_resamples={su.bootstrap}, conf_level={su.confidence})",
-        engine="numpy",
-        workers=workers,
-    )
-    outside = {m.name: int(Y[m.name].get("_outside_limits", 0)) for m in su.modes}
-    return SensitivityResult(su, indices, lin, timing, prov, outside)
+              "total": None, "analyses": len(jobs), "outputs": len(su.modes) * len(su.outputs)}
+    return indices, lin, Y, timing
