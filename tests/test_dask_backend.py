@@ -308,3 +308,101 @@ def test_ctrl_c_in_the_cli_leaves_no_folder(client, tmp_path, monkeypatch, capsy
     assert rc == 130
     assert "interrupted" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+# --- sensitivity on the backend --------------------------------------------------------------------
+
+SENS = ROOT / "studies" / "zhou2022-sensitivity.toml"
+
+
+def _sens_setup(samples=16):
+    from dataclasses import replace
+
+    from tolerance.analysis.sensitivity.design import setup
+
+    su = setup(SENS, samples=samples)
+    keep = ("link1.dalpha", "link5.dtheta", "link4.da", "link6.dbeta")
+    return replace(su, inputs=tuple(i for i in su.inputs if i.name in keep))
+
+
+def test_sensitivity_on_dask_is_bit_identical(client, monkeypatch):
+    """Rows in several tasks (fewer rows per task than by default, so that there are several) and the
+    analyses as tasks: the rows, indices and intervals of the one-process run; progress per task."""
+    from tolerance.analysis.sensitivity import evaluate as evaluate_module
+    from tolerance.analysis.sensitivity.design import sample
+    from tolerance.analysis.sensitivity.evaluate import evaluate
+    from tolerance.analysis.sensitivity.run import run_sensitivity
+
+    su = _sens_setup()
+    local = run_sensitivity(su)
+    _, X = sample(su)
+    ref = evaluate(su, X)
+    monkeypatch.setattr(evaluate_module, "DASK_MIN_CHUNK", 50)
+    seen = []
+    with DaskBackend(client) as b:
+        rows = evaluate(su, X, backend=b)
+    res = run_sensitivity(su, client=client, progress=lambda stage, n, total: seen.append((stage, n, total)))
+    for m in ref:
+        for o in su.outputs:
+            np.testing.assert_array_equal(rows[m][o], ref[m][o], err_msg=f"{m} {o}")
+    assert json.dumps(res.to_dict()["modes"], sort_keys=True) == json.dumps(local.to_dict()["modes"], sort_keys=True)
+    model = [n for stage, n, _ in seen if stage == "model"]
+    assert model == [50] * (su.rows // 50) + [su.rows % 50]
+    assert sum(1 for stage, *_ in seen if stage == "analysis") == res.timing["analyses"] > 1
+    prov = res.provenance
+    assert prov["backend"]["kind"] == "dask" and prov["backend"]["workers"] == 2 and prov["threads"] == 1
+    assert prov["engine"] == local.provenance["engine"] == "numba"
+    assert not _run_tasks(client, "dock_rows-")  # nothing left on the scheduler
+
+
+def test_sensitivity_worker_lost_mid_run_changes_nothing(client, tmp_path, monkeypatch):
+    """A task carries its rows in the graph, so a task of a lost worker runs again elsewhere."""
+    from tolerance.analysis.sensitivity import evaluate as evaluate_module
+    from tolerance.analysis.sensitivity.design import sample
+    from tolerance.analysis.sensitivity.evaluate import evaluate
+
+    su = _sens_setup()
+    _, X = sample(su)
+    ref = evaluate(su, X)
+    monkeypatch.setattr(evaluate_module, "DASK_MIN_CHUNK", 40)  # 4 tasks
+    marker = tmp_path / "killed"
+    client.register_plugin(KillOnce(marker, "dock_rows-", 2))
+    try:
+        with DaskBackend(client) as b:
+            got = evaluate(su, X, backend=b)
+    finally:
+        client.unregister_worker_plugin(KillOnce.name)
+    assert marker.exists(), "no worker was killed; the test shows nothing"
+    for m in ref:
+        for o in su.outputs:
+            np.testing.assert_array_equal(got[m][o], ref[m][o], err_msg=f"{m} {o}")
+    client.wait_for_workers(2, timeout=60)
+
+
+def test_cli_sensitivity_on_a_local_cluster(client, tmp_path, capsys):
+    """`tolerance sensitivity --cluster local:2` end to end: the numbers of `--workers 1`; the backend recorded."""
+    a, b = tmp_path / "one", tmp_path / "dask"
+    common = ["sensitivity", str(SENS), "--samples", "16", "--no-progress", "--no-report", "-q"]
+    assert main([*common, "-o", str(a), "--workers", "1"]) == 0
+    environ = dict(os.environ)
+    assert main([*common, "-o", str(b), "--cluster", "local:2"]) == 0
+    assert dict(os.environ) == environ
+    assert capsys.readouterr().out.split() == [str(a), str(b)]
+    one, two = (json.loads((d / "sensitivity.json").read_text()) for d in (a, b))
+    assert one["modes"] == two["modes"]
+    prov = json.loads((b / "provenance.json").read_text())
+    assert prov["backend"]["kind"] == "dask" and prov["backend"]["cluster"] == "local:2"
+    assert prov["backend"]["workers"] == 2 and prov["engine"] == "numba" and prov["workers"] == 1
+    assert json.loads((a / "provenance.json").read_text())["backend"] == {"kind": "local", "workers": 1}
+
+
+def test_cli_sensitivity_conflicting_options_are_one_line(client, tmp_path, capsys):
+    out = tmp_path / "s"
+    common = ["sensitivity", str(SENS), "--samples", "16", "--no-progress", "--no-report", "-o", str(out)]
+    assert main([*common, "--workers", "2", "--cluster", "local:2"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: --workers 2 and --cluster exclude each other")
+    assert main([*common, "--threads", "4", "--cluster", client.scheduler.address]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: --threads 4 applies to one process")
+    assert "Traceback" not in err and not out.exists()

@@ -124,10 +124,19 @@ def _without_words(obj):
     return obj
 
 
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
 @pytest.mark.parametrize("name, method", [("main-sobol-64.json", "sobol"), ("main-morris-10.json", "morris")])
-def test_sensitivity_indices_are_bit_identical_but_for_the_sentences(name, method):
+def test_sensitivity_indices_are_bit_identical_but_for_the_sentences(name, method, engine):
+    """The references were written when the NumPy engine docked the rows. The compiled engine (the
+    default since issue 12) agrees with it within 1e-12 mm per row (methods §6.5); on these two designs
+    (fixed part nominal, modes none and II-2) it docks every row bit for bit like NumPy (checked row by
+    row: no value of the 3,968 Sobol rows or the 310 Morris rows differs), so the indices are compared
+    exactly for both engines. A
+    change that moved a row in its last bits would fail here, and is to be judged, not absorbed."""
+    if engine == "numba":
+        pytest.importorskip("numba")
     ref = _without_words(_ref(name))
-    res = run_sensitivity(SENS, method=method, samples=ref["samples"], seed=ref["seed"]).to_dict()
+    res = run_sensitivity(SENS, method=method, samples=ref["samples"], seed=ref["seed"], engine=engine).to_dict()
     modes = res["modes"]
     for per in modes.values():
         for e in per.values():

@@ -322,8 +322,75 @@ def test_bounded_normal_stays_in_band_for_large_k():
         assert x[1] == pytest.approx(-x[2])
 
 
-def test_analysis_workers_do_not_change_numbers(sens_study):
+def test_workers_do_not_change_numbers(sens_study):
+    """Two worker processes dock the rows (about two jobs each) and run the analyses: the numbers of one process."""
     su = _small(setup(sens_study, samples=16), ["link1.dalpha", "link5.dtheta", "link4.da"], outputs=("max_gap", "axial"))
-    a = run_sensitivity(su, workers=1).to_dict()["modes"]
-    b = run_sensitivity(su, workers=2).to_dict()["modes"]
-    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    one = run_sensitivity(su, workers=1)
+    two = run_sensitivity(su, workers=2)
+    assert json.dumps(one.to_dict()["modes"], sort_keys=True) == json.dumps(two.to_dict()["modes"], sort_keys=True)
+    assert one.provenance["backend"] == {"kind": "local", "workers": 1}
+    assert two.provenance["backend"] == {"kind": "local", "workers": 2} and two.provenance["threads"] == 1
+
+
+def _fixed_part_inputs(sens_study, modes):
+    from tolerance.study.study_file import study_from_dict
+
+    raw = sens_study.raw
+    raw = {**raw, "sensitivity": {**raw["sensitivity"], "fixed_part": "inputs", "modes": list(modes)}}
+    return study_from_dict(raw, base_dir=SENS.parent, path=SENS)
+
+
+@pytest.mark.parametrize("gap", ["axial", "distance"])
+def test_compiled_and_numpy_engines_agree_on_a_sobol_design(sens_study, gap):
+    """Every row of a small Sobol design (static, motion and fixed-part inputs; modes none, I, II-1, II-2):
+    the gaps and dz within 1e-12 mm and the tilts within 1e-12 rad of the NumPy engine's, the agreement of
+    the engines (methods §6.5); the pass indicator and the rows outside the joint limits exactly. (Most
+    rows agree bit for bit; on this design a few differ in the last bits of max/σ(Δ) or a tilt.)"""
+    pytest.importorskip("numba")
+    from tolerance.analysis.sensitivity.design import sample
+
+    st = _fixed_part_inputs(sens_study, ["none", "I", "II-1", "II-2"])
+    st = replace(st, options=replace(st.options, gap=gap))
+    su = setup(st, samples=32)
+    _, X = sample(su)
+    X[::97, su.inputs.index(next(i for i in su.inputs if i.name == "fixed_part.z"))] = 2000.0  # beyond the Z slide
+    ref = evaluate(su, X, engine="numpy")
+    got = evaluate(su, X, engine="numba")
+    for m in ref:
+        for o in su.outputs:
+            np.testing.assert_allclose(got[m][o], ref[m][o], rtol=0, atol=1e-12, err_msg=f"{m} {o}")
+        np.testing.assert_array_equal(got[m]["pass"], ref[m]["pass"])
+        assert got[m]["_outside_limits"] == ref[m]["_outside_limits"] > 0
+    assert 0 < ref["none"]["pass"].mean() < 1  # both values of the indicator occur: a flip would show
+    assert run_sensitivity(su, engine="numpy").provenance["engine"] == "numpy"
+
+
+def test_rows_do_not_depend_on_jobs_workers_threads(sens_study, monkeypatch):
+    """The same arrays, bit for bit, from one job, many jobs, two worker processes, one or two numba
+    threads; progress advances by each job's rows, in row order."""
+    pytest.importorskip("numba")
+    from tolerance.analysis.sensitivity import evaluate as evaluate_module
+    from tolerance.analysis.sensitivity.design import sample
+    from tolerance.simulation.backends import LocalBackend
+
+    su = setup(_fixed_part_inputs(sens_study, ["none", "II-2"]), samples=16)
+    _, X = sample(su)
+    ref = evaluate(su, X, threads=1)
+    monkeypatch.setattr(evaluate_module, "ROW_CHUNK", 300)
+    seen = []
+    runs = [evaluate(su, X, threads=2, progress=seen.append), evaluate(su, X, backend=LocalBackend(2)),
+            evaluate(su, X, engine="numpy")]
+    assert seen == [300] * (len(X) // 300) + [len(X) % 300]
+    for got in runs:
+        for m in ref:
+            for o in su.outputs:
+                np.testing.assert_array_equal(got[m][o], ref[m][o], err_msg=f"{m} {o}")
+
+
+def test_cli_engine_numba_on_an_unsupported_model_is_one_line(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["sensitivity", str(SENS), "--samples", "16", "--engine", "numba", "--set",
+                 'model.pose_error="exact"', "-o", str(out), "--no-progress", "--no-report"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == ('error: engine numba cannot run this study: it implements pose_error = "first_order" only '
+                   '(got "exact"); use --engine numpy or auto') and not out.exists()
