@@ -93,11 +93,14 @@ def dock_rows(task: RowTask, x: np.ndarray, lo: int = 0):
     dq = np.zeros((n, chain.n_links))
     for j, idx in task.motion_cols:
         dq[:, idx] = x[:, j]
-    pose_sigma = np.array([sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll])
-    z_pose = np.zeros((n, 6))
-    for j, idx in task.pose_cols:
-        z_pose[:, idx] = x[:, j] / pose_sigma[idx]
-    tT = targets(rig, sc, z_pose)
+    if task.pose_cols:
+        pose_sigma = np.array([sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll])
+        z_pose = np.zeros((n, 6))
+        for j, idx in task.pose_cols:
+            z_pose[:, idx] = x[:, j] / pose_sigma[idx]
+        tT = targets(rig, sc, z_pose)
+    else:  # the fixed part at its nominal pose: one target, the same bits as n rows of zero normals
+        tT = np.ascontiguousarray(np.broadcast_to(targets(rig, sc, np.zeros((1, 6))), (n, 4, 4)))
     known = task.comp.known_static(rig, static) if task.known_static == "inputs" else None
     pose = any(o in POSE_OUTPUTS for o in task.outputs)
     kw = dict(static=static, known=known, pose=pose)
