@@ -4,7 +4,9 @@
 :func:`tolerance.simulation.simulate_dockings` computes for
 ``options.pose_error == "first_order"`` and both gap kinds, for any list of modes
 (``none``, ``I``, ``II-K``), rotor by rotor inside one compiled loop with scalar
-and small fixed-size arithmetic.
+and small fixed-size arithmetic. ``pose=True`` also returns the NumPy engine's fourth
+element, the pose components ``[E[2,3], E[2,1], −E[2,0]]`` (row 2 of E is formed for the
+gaps in both gap branches; it is written out only when asked for).
 
 Agreement with the NumPy engine
 -------------------------------
