@@ -1,0 +1,90 @@
+"""Whole-process time of ``tolerance run --no-report`` beside the floors under it, side by side.
+
+    python benchmarks/bench_startup.py [--repeats 7] [--samples 100000] [--json FILE]
+
+Each variant is a fresh Python process, run in turns (so that the machine's load falls on all
+of them alike); the table gives the median and the best of the repeats:
+
+* ``python``: the interpreter alone (``python -c pass``);
+* ``numpy``: ``import numpy``;
+* ``study + numba kernel``: reading the study and rig files, importing numba and loading the
+  docking kernel from numba's cache (one rotor docked): the fixed cost of any run on the
+  compiled engine;
+* ``run 2 rotors``: ``tolerance run studies/zhou2022.toml --samples 2 --no-report`` (the
+  fewest it takes): every fixed cost of a run (imports, study and rig files, kernel,
+  statistics, the folder);
+* ``run N rotors``: the same at ``--samples`` rotors (default 10⁵, the issue's case).
+
+The difference between the last two is the work that grows with the rotors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDY = ROOT / "studies" / "zhou2022.toml"
+KERNEL = """
+from tolerance.study.study_file import load_study
+from tolerance.simulation.numba_engine import simulate_dockings_numba
+from tolerance.simulation.draws import targets, motion_errors
+from tolerance.simulation.random import block_normals
+st = load_study(%r)
+z = block_normals(1, 0, 1, 6 + len(st.rig.drives.sources))
+simulate_dockings_numba(st.rig, st.scenario, st.modes, st.compensation, st.options,
+                        targets(st.rig, st.scenario, z[:, :6]), motion_errors(st.rig, z[:, 6:]), parallel=True)
+""" % str(STUDY)
+
+
+def variants(samples: int, out: Path) -> dict[str, list[str]]:
+    run = [sys.executable, "-m", "tolerance.cli", "run", str(STUDY), "--no-report", "-q", "--force", "-o", str(out)]
+    return {
+        "python": [sys.executable, "-c", "pass"],
+        "numpy": [sys.executable, "-c", "import numpy"],
+        "study + numba kernel": [sys.executable, "-c", KERNEL],
+        "run 2 rotors": [*run, "--samples", "2"],
+        f"run {samples:,} rotors": [*run, "--samples", str(samples)],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--samples", type=int, default=100_000)
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        cmds = variants(args.samples, Path(tmp) / "run")
+        times = {k: [] for k in cmds}
+        for name, cmd in cmds.items():  # warm: numba's cache, the page cache
+            subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        for _ in range(args.repeats):
+            for name, cmd in cmds.items():
+                t0 = time.perf_counter()
+                subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+                times[name].append(time.perf_counter() - t0)
+    load1 = os.getloadavg()
+    print(f"{'variant':22s} {'median s':>9s} {'best s':>7s}")
+    rows = []
+    for name, ts in times.items():
+        print(f"{name:22s} {statistics.median(ts):9.3f} {min(ts):7.3f}")
+        rows.append({"variant": name, "median_s": round(statistics.median(ts), 4), "best_s": round(min(ts), 4),
+                     "times_s": [round(t, 4) for t in ts]})
+    print(f"load average {load0[0]:.2f} → {load1[0]:.2f}, {os.cpu_count()} cores")
+    if args.json:
+        args.json.write_text(json.dumps({"samples": args.samples, "repeats": args.repeats, "cpu_count": os.cpu_count(),
+                                         "load_average": [round(load0[0], 2), round(load1[0], 2)],
+                                         "variants": rows}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
