@@ -33,15 +33,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "zhou2022.toml"
 KERNEL = """
+import sys
+STUDY = sys.argv[1]
 from tolerance.study.study_file import load_study
 from tolerance.simulation.numba_engine import simulate_dockings_numba
 from tolerance.simulation.draws import targets, motion_errors
 from tolerance.simulation.random import block_normals
-st = load_study(%r)
+st = load_study(STUDY)
 z = block_normals(1, 0, 1, 6 + len(st.rig.drives.sources))
 simulate_dockings_numba(st.rig, st.scenario, st.modes, st.compensation, st.options,
                         targets(st.rig, st.scenario, z[:, :6]), motion_errors(st.rig, z[:, 6:]), parallel=True)
-""" % str(STUDY)
+"""
 
 
 def variants(samples: int, out: Path) -> dict[str, list[str]]:
@@ -49,7 +51,7 @@ def variants(samples: int, out: Path) -> dict[str, list[str]]:
     return {
         "python": [sys.executable, "-c", "pass"],
         "numpy": [sys.executable, "-c", "import numpy"],
-        "study + numba kernel": [sys.executable, "-c", KERNEL],
+        "study + numba kernel": [sys.executable, "-c", KERNEL, str(STUDY)],
         "run 2 rotors": [*run, "--samples", "2"],
         f"run {samples:,} rotors": [*run, "--samples", str(samples)],
     }
