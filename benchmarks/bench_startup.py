@@ -67,7 +67,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cmds = variants(args.samples, Path(tmp) / "run")
         times = {k: [] for k in cmds}
-        for name, cmd in cmds.items():  # warm: numba's cache, the page cache
+        for cmd in cmds.values():  # warm: numba's cache, the page cache
             subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
         for _ in range(args.repeats):
             for name, cmd in cmds.items():
