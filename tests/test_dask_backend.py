@@ -5,6 +5,7 @@ work; an interruption cancels the tasks and leaves no folder."""
 import json
 import logging
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
+import dask  # noqa: E402  (installed with distributed)
 
 from tolerance.analysis.accuracy import run_study  # noqa: E402
 from tolerance.cli import main  # noqa: E402
@@ -426,3 +428,34 @@ def test_cli_sensitivity_conflicting_options_are_one_line(client, tmp_path, caps
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("error: --threads 4 applies to one process")
     assert "Traceback" not in err and not out.exists()
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl to make a test certificate")
+def test_tls_cluster_needs_certificates_and_then_gives_the_local_numbers(tmp_path, paper_study):
+    """A scheduler that speaks only TLS: without the client's certificates one line naming the Dask
+    settings; with them (from Dask's configuration, as docs/cluster.md says) the local run's numbers."""
+    key, cert = tmp_path / "key.pem", tmp_path / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"], check=True, capture_output=True)
+    from distributed.security import Security
+
+    sec = Security(tls_ca_file=str(cert), tls_client_cert=str(cert), tls_client_key=str(key),
+                   tls_scheduler_cert=str(cert), tls_scheduler_key=str(key), tls_worker_cert=str(cert),
+                   tls_worker_key=str(key), require_encryption=True)
+    environ = dict(os.environ)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, protocol="tls://", security=sec,
+                                  dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+        restore_environ(environ)
+        address = cluster.scheduler_address
+        assert address.startswith("tls://")
+        with pytest.raises(ClusterError, match=r"tls:// needs the client's certificates.*distributed\.comm\.tls"):
+            run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, cluster=address)
+        with dask.config.set({"distributed.comm.tls.ca-file": str(cert), "distributed.comm.tls.client.cert": str(cert),
+                              "distributed.comm.tls.client.key": str(key),
+                              "distributed.comm.require-encryption": True}):
+            res = run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, cluster=address)
+    restore_environ(environ)
+    local = run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED)
+    assert res.provenance["backend"]["scheduler"] == address
+    assert json.dumps(res.to_dict()["modes"]) == json.dumps(local.to_dict()["modes"])

@@ -415,8 +415,13 @@ def _connect(address: str, timeout: float, *, spec: str | None, what: str) -> Da
         why = "" if "timed out" in reason.lower() else f" ({reason})"
         raise ClusterError(f"{what}: no Dask scheduler answered within {timeout:g} s{why}; start one with "
                            "`dask scheduler` and `dask worker` (docs/cluster.md) or check the address") from None
-    except ValueError as exc:  # e.g. tls:// without a security configuration
-        raise ClusterError(f"{what}: cannot connect ({' '.join(str(exc).split())})") from None
+    except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration (a TypeError in distributed)
+        reason = " ".join(str(exc).split())
+        if address.startswith("tls://") and ("ssl" in reason.lower() or "tls" in reason.lower()):
+            raise ClusterError(f"{what}: tls:// needs the client's certificates: set distributed.comm.tls.ca-file, "
+                               "distributed.comm.tls.client.cert and .key in the Dask configuration "
+                               "(docs/cluster.md#tls)") from None
+        raise ClusterError(f"{what}: cannot connect ({reason})") from None
     try:
         client.wait_for_workers(1, timeout=timeout)
     except (OSError, TimeoutError):
