@@ -344,7 +344,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="what the optimiser evaluates: the linear-pose surrogate (default) or the docking engine")
     ap.add_argument("--no-tradeoff", dest="tradeoff", action="store_false", help="skip the cost/target trade-off")
     ap.add_argument("--workers", type=_bounded(_MAX_WORKERS, "processes"), default=None, metavar="W",
-                    help="processes for the trade-off points (default: the machine's cores; numbers do not change)")
+                    help="processes for the trade-off points and the verification (default: the machine's cores, at "
+                         "most 4; numbers do not change)")
+    ap.add_argument("--cluster", type=_cluster, metavar="C",
+                    help="run the trade-off points and the verification on Dask: local[:N] starts N local workers; "
+                         "tcp://HOST:PORT, tls://HOST:PORT or a scheduler file reaches a running cluster "
+                         "(docs/cluster.md; excludes --workers; numbers do not change)")
     ap.add_argument("--check", action="store_true", help="exit with status 3 if the verification does not show the target")
     _set_option(ap)
     _memory_option(ap)
@@ -505,11 +510,15 @@ def _cmd_allocate(args) -> int:
     study = _load_study(args)
     rig_inputs(study)  # the [allocation] table is checked before any work
     out = _output_dir(args, f"{study.name}-allocation")
+    if args.workers is not None:
+        workers = args.workers  # with --cluster: an error unless 1, as for `tolerance run`
+    else:
+        workers = 1 if args.cluster is not None else max(1, min(os.cpu_count() or 1, 4))
     with _Bars(_progress(args), study.name) as bars:
         result = run_allocation(study, samples=args.samples, seed=args.seed, targets=args.targets,
                                 verify_samples=args.verify_samples, optimiser=args.optimiser, tradeoff=args.tradeoff,
                                 progress=bars.stage_callback, command=args.command_line, max_memory=args.max_memory,
-                                workers=args.workers or max(1, min(os.cpu_count() or 1, 4)))
+                                workers=workers, cluster=args.cluster)
     errors: list[str] = []
     write_allocation(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
     return _finish(args, out, result, errors, "pass" if result.passed else "not shown",

@@ -7,7 +7,12 @@ does so in block order and gets the same numbers on every backend. A backend is 
 context manager: leaving it cancels what is still running and closes what it opened.
 
 * :class:`LocalBackend` — ``workers = 1``: in this process; ``workers > 1``: a
-  ``ProcessPoolExecutor`` (the behaviour of the runs before backends existed).
+  ``ProcessPoolExecutor`` (the behaviour of the runs before backends existed), of the
+  default start method or of ``mp_context`` (``"spawn"`` for a caller that has run
+  numba's threaded kernel before: a fork after GNU OpenMP has started its threads is not
+  safe). Opened as a context manager (``with``, as :func:`open_backend`'s callers do), it
+  keeps its pool from the first job list that needs one to :meth:`~Backend.close`, so
+  that the later job lists of a run do not start processes again.
 * :class:`DaskBackend` — the jobs as ``dask.distributed`` tasks. An argument that is the
   same object in every job (the run's :class:`~tolerance.simulation.monte_carlo.BlockTask`)
   is scattered to the workers once, not pickled into every task. Results are fetched in
@@ -81,12 +86,40 @@ class Backend:
 
 
 class LocalBackend(Backend):
-    """This process (``workers = 1``, or a single job) or a pool of ``workers`` processes."""
+    """This process (``workers = 1``, or a single job) or a pool of ``workers`` processes.
 
-    def __init__(self, workers: int = 1):
+    ``mp_context`` — a start method (``"fork"``, ``"spawn"``, ``"forkserver"``) or a
+    ``multiprocessing`` context for the pool; None: the platform's default. Inside ``with``
+    the pool is kept between :meth:`map_ordered` calls until :meth:`close`; outside, each
+    call starts and ends its own.
+    """
+
+    def __init__(self, workers: int = 1, *, mp_context=None):
         if int(workers) < 1:
             raise ValueError(f"workers must be ≥ 1; got {workers}")
         self._workers = int(workers)
+        self._context = mp_context
+        self._keep = False  # inside `with`: the pool outlives a map_ordered call
+        self._pool = None
+
+    def __enter__(self):
+        self._keep = True
+        return self
+
+    def close(self) -> None:
+        self._keep = False
+        pool, self._pool = self._pool, None
+        if pool is not None:  # what is still queued is dropped, not run to the end
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _new_pool(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = self._context
+        if isinstance(ctx, str):
+            ctx = multiprocessing.get_context(ctx)
+        return ProcessPoolExecutor(max_workers=self._workers, mp_context=ctx)
 
     @property
     def workers(self) -> int:
@@ -104,9 +137,13 @@ class LocalBackend(Backend):
             for job in jobs:
                 yield fn(*job)
             return
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(max_workers=self._workers)
+        if self._keep:
+            if self._pool is None:
+                self._pool = self._new_pool()
+            # closing this early cancels the jobs not yet started (Executor.map does); the pool stays
+            yield from self._pool.map(fn, *zip(*jobs, strict=True))
+            return
+        pool = self._new_pool()
         finished = False
         try:
             yield from pool.map(fn, *zip(*jobs, strict=True))
@@ -291,21 +328,23 @@ def chunks_here(*, workers: int = 1, cluster=None, client=None) -> int:
     return 1
 
 
-def open_backend(*, workers: int = 1, cluster=None, client=None, connect_timeout: float | None = None) -> Backend:
+def open_backend(*, workers: int = 1, cluster=None, client=None, connect_timeout: float | None = None,
+                 mp_context=None) -> Backend:
     """The backend of a run, ready to use (a context manager that closes what it opened).
 
     ``client`` — a ``distributed.Client``: its cluster (left open). ``cluster`` — a
     ``--cluster`` value (:func:`parse_cluster`), a :class:`ClusterSpec`, or a running
     Dask cluster object (with ``scheduler_address``): started (``local[:N]``) or reached
     within ``connect_timeout`` seconds (default :data:`CONNECT_TIMEOUT`), else a
-    :class:`ClusterError`. Neither: :class:`LocalBackend` of ``workers`` processes.
+    :class:`ClusterError`. Neither: :class:`LocalBackend` of ``workers`` processes
+    (started by ``mp_context``, see :class:`LocalBackend`).
     """
     if client is not None and cluster is not None:
         raise ClusterError("give either cluster= or client=, not both")
     if client is not None:
         return DaskBackend(client)
     if cluster is None:
-        return LocalBackend(workers)
+        return LocalBackend(workers, mp_context=mp_context)
     if int(workers) != 1:
         raise ClusterError(f"--workers {workers} and --cluster exclude each other: on a cluster the workers are its "
                            "Dask workers (local:N starts N)")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import AllocationError, InfeasibleRequirementError
+from ...errors import AllocationError, ClusterError, InfeasibleRequirementError
+from ...simulation.backends import open_backend
 from .baseline import crn_baseline, linear_baseline
 from .inputs import check_requirement
 from .linear import linear_constraint, solve_linear
@@ -13,7 +14,7 @@ from .montecarlo import CHUNK, CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
 from .problem import build_problem
 from .result import AllocationResult
 from .sampling import resolve_seed, verification_seed
-from .verify import DEFAULT_VERIFY_SAMPLES, verify_tolerances
+from .verify import DEFAULT_VERIFY_SAMPLES, check_sendable, verify_tolerances
 
 __all__ = ["allocate", "tradeoff"]
 
@@ -36,7 +37,8 @@ def _contributions(A: np.ndarray, sigma: np.ndarray, single: bool) -> tuple:
 def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = DEFAULT_SAMPLES, seed=None,
              verify: bool = True, verify_samples: int = DEFAULT_VERIFY_SAMPLES, verify_seed=None,
              chunk: int = CHUNK, baseline: bool = True, margin="auto", fixed=(), on_infeasible: str = "raise",
-             maxiter: int = 200, start: str = "rss") -> AllocationResult:
+             maxiter: int = 200, start: str = "rss", workers: int = 1, cluster=None, client=None,
+             backend=None) -> AllocationResult:
     """Allocate the design tolerances of ``inputs`` at least cost so that ``model`` meets ``requirement``.
 
     ``method``: ``"rss"`` or ``"worst_case"`` (the model linearised at the nominals) or
@@ -51,6 +53,14 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     models whose linearisation at the nominal says nothing, such as a gap with a kink at zero
     error, and whose optimum leaves many tolerances at their upper bounds). ``on_infeasible``: ``"raise"`` an :class:`~tolerance.errors.InfeasibleRequirementError`
     or ``"return"`` a result with ``feasible=False`` (tolerances at their lower bounds).
+
+    Where the verification's model evaluations run (docs/cluster.md): ``workers`` local
+    processes, or a Dask cluster (``cluster``: ``"local[:N]"``, ``"tcp://HOST:PORT"``, a
+    scheduler file or a cluster object; ``client``: a ``distributed.Client``, left open),
+    or an open ``backend`` (:mod:`tolerance.simulation.backends`, left open). It is opened
+    before any work (an unreachable cluster is a :class:`~tolerance.errors.ClusterError`);
+    the model must then be picklable (Dask: by cloudpickle). The optimiser's CRN evaluations
+    stay in this process. None of these changes a number.
     """
     req = check_requirement(requirement, method)
     if start not in ("rss", "given", "upper"):
@@ -67,6 +77,21 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     problem = build_problem(inputs, fixed)
     seed = resolve_seed(seed)
     vseed = verification_seed(seed) if verify_seed is None else resolve_seed(verify_seed)
+    if backend is not None:
+        if cluster is not None or client is not None or int(workers) != 1:
+            raise ClusterError("give either backend= or workers= / cluster= / client=, not both")
+        check_sendable(model, backend if verify else None)
+        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
+                         margin, on_infeasible, maxiter, start, backend)
+    with open_backend(workers=workers, cluster=cluster, client=client) as opened:  # reached before any work
+        check_sendable(model, opened if verify else None)
+        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
+                         margin, on_infeasible, maxiter, start, opened)
+
+
+def _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline, margin,
+              on_infeasible, maxiter, start, backend) -> AllocationResult:
+    """:func:`allocate` of a built problem, its verification on ``backend``."""
     lin = linearise(model, problem)
     notes: list[str] = []
     feasible, best, base = True, None, None
@@ -117,7 +142,8 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     t = problem.tolerances(x)
     verified = None
     if verify:
-        verified = verify_tolerances(model, problem, req, t, samples=verify_samples, seed=vseed, chunk=chunk)
+        verified = verify_tolerances(model, problem, req, t, samples=verify_samples, seed=vseed, chunk=chunk,
+                                     backend=backend)
     roles = tuple("fixed" if problem.var_of[i] < 0 else (f"group {inp.group}" if inp.group else "design")
                   for i, inp in enumerate(problem.inputs))
     y0 = float(lin.y0[0]) if lin.single else tuple(float(v) for v in lin.y0)
@@ -138,11 +164,19 @@ def tradeoff(model, inputs, requirement, targets=(0.9, 0.95, 0.99), method: str 
 
     Returns a list of :class:`AllocationResult` in the order of ``targets``; an
     infeasible target gives a result with ``feasible=False`` (unless
-    ``on_infeasible="raise"`` is passed).
+    ``on_infeasible="raise"`` is passed). ``workers``, ``cluster`` and ``client`` (see
+    :func:`allocate`) are opened once for all the targets.
     """
     options.setdefault("on_infeasible", "return")
     options["seed"] = resolve_seed(options.get("seed"))
     check_requirement(requirement, method)
     if isinstance(targets, (int, float)):
         targets = [targets]
-    return [allocate(model, inputs, requirement.with_target(float(t)), method, **options) for t in targets]
+    where = {k: options.pop(k) for k in ("workers", "cluster", "client") if k in options}
+    if options.get("backend") is not None:
+        if where:
+            raise ClusterError("give either backend= or workers= / cluster= / client=, not both")
+        return [allocate(model, inputs, requirement.with_target(float(t)), method, **options) for t in targets]
+    with open_backend(**where) as backend:
+        options["backend"] = backend
+        return [allocate(model, inputs, requirement.with_target(float(t)), method, **options) for t in targets]

@@ -15,11 +15,15 @@ import math
 import os
 import time
 from collections.abc import Callable
+from contextlib import closing
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ...errors import AllocationError, InfeasibleRequirementError, StudyFileError
+from ...simulation.backends import chunks_here, open_backend
+from ...simulation.blas import blas_threads, blas_threads_set
+from ...simulation.engines import resolve_engine, resolve_threads
 from ...simulation.memory import check_memory, design_bytes
 from ...study.spec import Study
 from ...study.study_file import load_study
@@ -30,7 +34,7 @@ from .montecarlo import crn_rate
 from .result import AllocationResult
 from .rig import RigModel, display_unit, linear_pose_surrogate, rig_model, rig_requirement
 from .sampling import verification_seed
-from .verify import Verification, verify
+from .verify import VERIFY_CHUNK, Verification, verify
 
 __all__ = ["run_allocation", "RigAllocation", "TradeoffPoint", "CORRECTIONS", "describe_cost"]
 
@@ -259,10 +263,21 @@ def _optimise(model: RigModel, inputs, requirement, *, optimiser: str, samples: 
     return res, tuple(corrections), surrogate, build
 
 
-def _tradeoff_point(job) -> TradeoffPoint:
-    """One trade-off point: the allocation of one mode at one target, verified (top level, so
-    that a worker process can run it; the same numbers in any process)."""
-    study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine, threads = job
+def tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine, threads,
+                   blas=None) -> TradeoffPoint:
+    """One trade-off point: the allocation of one mode at one target, verified in the process
+    that runs it (top level, so that a worker process or a Dask worker can run it as a job; the
+    same numbers in any process). ``threads`` is the compiled kernel's (1 in a worker), ``blas``
+    OpenBLAS's threads in the process that made the job (:mod:`~tolerance.simulation.blas`:
+    SciPy's optimiser depends on it in its last bits)."""
+    import scipy.optimize  # noqa: F401 - loads SciPy's OpenBLAS, so that blas_threads_set finds it
+
+    with blas_threads_set(blas):
+        return _tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine, threads)
+
+
+def _tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine,
+                    threads) -> TradeoffPoint:
     spec = study.allocation
     model, inputs = rig_model(study, [mode], engine=engine, threads=threads)
     req = rig_requirement(study, target)
@@ -280,14 +295,22 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
                    verify_samples: int | None = None, optimiser: str = "surrogate", tradeoff: bool = True,
                    engine: str = "auto", progress: Callable[[str, int, int], None] | None = None,
                    command: list[str] | None = None, max_memory: int | None = None,
-                   workers: int = 1) -> RigAllocation:
+                   workers: int = 1, cluster=None, client=None) -> RigAllocation:
     """Allocate the tolerances of a study's ``[allocation]`` table (docs/allocation.md).
 
     ``samples`` (CRN rows), ``seed``, ``targets`` (the trade-off's target rates) and
     ``verify_samples`` override the table. ``optimiser`` is ``"surrogate"`` (default)
     or ``"engine"``. ``progress(stage, advance, total)`` is called as the stages
-    (``allocation``, ``trade-off``) advance. ``workers`` processes compute the trade-off
-    points (the numbers do not change).
+    (``allocation``, ``trade-off``) advance.
+
+    Where the Monte Carlo evaluations run (docs/cluster.md): ``workers`` local processes,
+    or a Dask cluster — ``cluster`` (``"local[:N]"``, ``"tcp://HOST:PORT"``,
+    ``"tls://HOST:PORT"``, a scheduler file or a cluster object) or ``client`` (a
+    ``distributed.Client``, left open). The backend is opened once, before any work (an
+    unreachable cluster is a :class:`~tolerance.errors.ClusterError`). Its jobs are the
+    trade-off points (one per mode and target) and, with more than one worker, the blocks
+    of the verifications of the allocation and of the baseline; the optimiser runs in this
+    process. None of this changes a number.
     """
     if optimiser not in ("surrogate", "engine"):
         raise ValueError(f'optimiser must be "surrogate" or "engine"; got {optimiser!r}')
@@ -303,10 +326,18 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
     seed, seed_source = choose_seed(seed, spec.seed, "allocation", study.seed)
     samples = int(samples or spec.samples)
     verify_samples = int(verify_samples or spec.verify_samples)
-    check_memory(design_bytes(samples, len(inputs), 2 * len(spec.modes)) + design_bytes(min(verify_samples, 65_536),
-                                                                                       len(inputs), len(spec.modes)),
-                 what=f"an allocation on {samples:,} CRN dockings of {len(inputs)} inputs", limit=max_memory,
-                 options="use fewer CRN dockings (--samples)")
+    # this process: the CRN design and a verification block; worker processes of this machine (--workers,
+    # local:N): a block, or a trade-off point's CRN design and block, each, and the verification's
+    # outputs, which may wait in full until their turn
+    m, d = len(spec.modes), len(inputs)
+    need = design_bytes(samples, d, 2 * m) + design_bytes(min(verify_samples, VERIFY_CHUNK), d, m)
+    here = chunks_here(workers=workers, cluster=cluster, client=client)
+    if here > 1:
+        per_job = max(design_bytes(min(verify_samples, VERIFY_CHUNK), d, m),
+                      design_bytes(samples, d, 2) + design_bytes(min(verify_samples, VERIFY_CHUNK), d, 1))
+        need += here * per_job + verify_samples * m * 8
+    check_memory(need, what=f"an allocation on {samples:,} CRN dockings of {d} inputs", limit=max_memory,
+                 options="use fewer CRN dockings (--samples)" + (" or fewer workers" if here > 1 else ""))
     targets = tuple(spec.tradeoff_targets if targets is None else targets)
     requirement = rig_requirement(study)
     vseed = verification_seed(seed)
@@ -323,83 +354,86 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
                                  f"dockings ({exc}); raise --samples / --verify-samples or lower it") from None
     timing = {}
     n_steps = 1 + (len(targets) * len(spec.tradeoff_modes) if tradeoff else 0)
+    used_engine = resolve_engine(study.options, engine, study.rig)
+    threads = resolve_threads(used_engine)  # this process: the threaded kernel
 
-    t0 = clock.elapsed()
-    try:
-        res, corrections, surrogate, build = _optimise(model, inputs, requirement, optimiser=optimiser,
-                                                       samples=samples, seed=seed, maxiter=spec.maxiter,
-                                                       method=spec.method, baseline=True,
-                                                       verify_samples=verify_samples)
-    except InfeasibleRequirementError:
-        raise
-    except AllocationError as exc:
-        raise AllocationError(f"{study.path or '<study>'}: [allocation]: {exc}") from None
-    if not res.feasible:
-        best = res.best_reachable
-        raise InfeasibleRequirementError(
-            f"{study.path or '<study>'}: allocation.target: {spec.target:g} cannot be reached within the bounds: with "
-            f"every design tolerance at its lower bound the qualified rate in {', '.join(spec.modes)} is at best "
-            f"{best:.6g} on {samples:,} CRN dockings (loosen the lower bounds, or lower the target)",
-            measure="rate", best=float(best), limit=spec.target)
-    timing["surrogate"] = round(build, 3)
-    timing["optimiser"] = round(clock.elapsed() - t0 - build, 3)
-    t1 = clock.elapsed()
-    ver = verify(model, inputs, requirement, res.tolerances, samples=verify_samples, seed=vseed)
-    base_ver = None
-    if res.baseline is not None and res.baseline.feasible:
-        base_ver = verify(model, inputs, requirement, res.baseline.tolerances, samples=verify_samples, seed=vseed)
-    timing["verification"] = round(clock.elapsed() - t1, 3)
-    if progress is not None:
-        progress("allocations", 1, n_steps)
+    # spawn: this process runs the threaded (OpenMP) kernel before the jobs, and a fork after that is not safe
+    with open_backend(workers=workers, cluster=cluster, client=client, mp_context="spawn") as backend:
+        job_threads = backend.kernel_threads(used_engine)  # a job's: 1 in a worker, else this process's
+        job_model = dataclasses.replace(model, threads=job_threads)
+        backend_info = backend.describe()
+        t0 = clock.elapsed()
+        try:
+            res, corrections, surrogate, build = _optimise(model, inputs, requirement, optimiser=optimiser,
+                                                           samples=samples, seed=seed, maxiter=spec.maxiter,
+                                                           method=spec.method, baseline=True,
+                                                           verify_samples=verify_samples)
+        except InfeasibleRequirementError:
+            raise
+        except AllocationError as exc:
+            raise AllocationError(f"{study.path or '<study>'}: [allocation]: {exc}") from None
+        if not res.feasible:
+            best = res.best_reachable
+            raise InfeasibleRequirementError(
+                f"{study.path or '<study>'}: allocation.target: {spec.target:g} cannot be reached within the bounds: with "
+                f"every design tolerance at its lower bound the qualified rate in {', '.join(spec.modes)} is at best "
+                f"{best:.6g} on {samples:,} CRN dockings (loosen the lower bounds, or lower the target)",
+                measure="rate", best=float(best), limit=spec.target)
+        timing["surrogate"] = round(build, 3)
+        timing["optimiser"] = round(clock.elapsed() - t0 - build, 3)
+        t1 = clock.elapsed()
+        ver = verify(model, inputs, requirement, res.tolerances, samples=verify_samples, seed=vseed, backend=backend,
+                     job_model=job_model)
+        base_ver = None
+        if res.baseline is not None and res.baseline.feasible:
+            base_ver = verify(model, inputs, requirement, res.baseline.tolerances, samples=verify_samples, seed=vseed,
+                              backend=backend, job_model=job_model)
+        timing["verification"] = round(clock.elapsed() - t1, 3)
+        if progress is not None:
+            progress("allocations", 1, n_steps)
 
-    variables = []
-    start = np.array([i.tolerance for i in inputs])
-    alloc = np.array([res.tolerances[i.name] for i in inputs])
-    for name, idx in _variables(inputs):
-        q = model.slots[idx[0]].quantity
-        c0 = sum(inputs[i].cost(start[i]) for i in idx if inputs[i].cost is not None)
-        c1 = sum(inputs[i].cost(alloc[i]) for i in idx if inputs[i].cost is not None)
-        costs = [inputs[i].cost for i in idx if inputs[i].cost is not None]
-        per = "" if len(costs) <= 1 else f" per member (×{len(costs)})"
-        variables.append((name, q, float(start[idx[0]]), float(alloc[idx[0]]), tuple(inputs[idx[0]].bounds),
-                          float(c0), float(c1), tuple(inputs[i].name for i in idx),
-                          (describe_cost(costs[0], q) + per) if costs else "—"))
-    contrib = {}
-    if axial:  # the contributions come from the linear pose errors of the axial gap
-        if surrogate is None:
-            surrogate = linear_pose_surrogate(model, inputs)
-        radius = float(study.scenario.circle.radius)
-        contrib = dict(zip(spec.modes, _contributions(surrogate, inputs, alloc, _variables(inputs), radius),
-                           strict=True))
+        variables = []
+        start = np.array([i.tolerance for i in inputs])
+        alloc = np.array([res.tolerances[i.name] for i in inputs])
+        for name, idx in _variables(inputs):
+            q = model.slots[idx[0]].quantity
+            c0 = sum(inputs[i].cost(start[i]) for i in idx if inputs[i].cost is not None)
+            c1 = sum(inputs[i].cost(alloc[i]) for i in idx if inputs[i].cost is not None)
+            costs = [inputs[i].cost for i in idx if inputs[i].cost is not None]
+            per = "" if len(costs) <= 1 else f" per member (×{len(costs)})"
+            variables.append((name, q, float(start[idx[0]]), float(alloc[idx[0]]), tuple(inputs[idx[0]].bounds),
+                              float(c0), float(c1), tuple(inputs[i].name for i in idx),
+                              (describe_cost(costs[0], q) + per) if costs else "—"))
+        contrib = {}
+        if axial:  # the contributions come from the linear pose errors of the axial gap
+            if surrogate is None:
+                surrogate = linear_pose_surrogate(model, inputs)
+            radius = float(study.scenario.circle.radius)
+            contrib = dict(zip(spec.modes, _contributions(surrogate, inputs, alloc, _variables(inputs), radius),
+                               strict=True))
 
-    points = []
-    t2 = clock.elapsed()
-    if tradeoff:
-        jobs = [(study, mode, float(target), optimiser, samples, seed, vseed, tradeoff_samples, engine,
-                 1 if workers > 1 else None) for mode in spec.tradeoff_modes for target in targets]
-        if workers > 1 and len(jobs) > 1:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
+        points = []
+        t2 = clock.elapsed()
+        import scipy.optimize  # noqa: F401 - SciPy's OpenBLAS is loaded (it is, after the optimiser)
 
-            # spawn: a fork of a process whose numba threads are running is not safe
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                for point in pool.map(_tradeoff_point, jobs):
+        blas = blas_threads()  # the trade-off's jobs optimise on as many OpenBLAS threads as this process
+        if tradeoff:  # one job per mode and target (the study, the same object in every job, travels once)
+            jobs = [(study, mode, float(target), optimiser, samples, seed, vseed, tradeoff_samples, engine,
+                     job_threads, blas) for mode in spec.tradeoff_modes for target in targets]
+            with closing(backend.map_ordered(tradeoff_point, jobs)) as done:
+                for point in done:  # in job order
                     points.append(point)
                     if progress is not None:
                         progress("allocations", 1, n_steps)
-        else:
-            for job in jobs:
-                points.append(_tradeoff_point(job))
-                if progress is not None:
-                    progress("allocations", 1, n_steps)
-    timing["tradeoff"] = round(clock.elapsed() - t2, 3)
-    timing["total"] = round(clock.elapsed(), 3)
+        timing["tradeoff"] = round(clock.elapsed() - t2, 3)
+        timing["total"] = round(clock.elapsed(), 3)
     prov = provenance(study, clock, command=command,
                       rig_file=os.path.normpath(study.rig.source) if study.rig.source else None,
                       rig_sha256=study.rig.sha256, seed=seed, seed_source=seed_source,
                       verification_seed=vseed, crn_samples=samples, verify_samples=verify_samples,
                       tradeoff_verify_samples=tradeoff_samples if tradeoff else None, workers=workers,
-                      optimiser=optimiser, engine=engine)
+                      optimiser=optimiser, engine=engine, threads=threads, job_threads=job_threads,
+                      blas_threads=blas, backend=backend_info)
     return RigAllocation(
         study=study, modes=tuple(spec.modes), target=spec.target, result=res, verification=ver,
         baseline_verification=base_ver, tradeoff=tuple(points), variables=tuple(variables),

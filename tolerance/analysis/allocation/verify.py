@@ -13,22 +13,33 @@ Verdict (``passed``, every column): rate requirement — the Wilson lower end �
 std_max — the upper end of the std interval ≤ std_max; limits without a rate (worst
 case) — no row outside the limits. A tolerance set exactly on the limit therefore does
 not pass: the verification confirms a requirement, it does not only estimate it.
+
+Where the blocks run. In this process, one after the other; or, given a ``backend``
+(:mod:`tolerance.simulation.backends`) of more than one worker, each block is a job
+:func:`verify_block` there. A job regenerates its block's normals from the verification
+seed and the block index (no random numbers travel), evaluates the model and returns the
+block's outputs; this process takes them back in block order and adds them up exactly as
+it adds up its own blocks, so the result is bit-identical whatever the backend.
 """
 
 from __future__ import annotations
 
 import math
+import pickle
+from contextlib import closing
 from dataclasses import dataclass
 
 import numpy as np
 
 from ...errors import AllocationError
+from ...simulation.backends import DaskBackend
 from .criteria import wilson_interval
 from .model import check_output
 from .problem import build_problem
 from .sampling import block_normals, input_values, resolve_seed, unit_deviations
 
-__all__ = ["OutputCheck", "Verification", "verify", "verify_tolerances", "DEFAULT_VERIFY_SAMPLES", "VERIFY_CHUNK"]
+__all__ = ["OutputCheck", "Verification", "BlockDraws", "verify", "verify_tolerances", "verify_block",
+           "check_sendable", "DEFAULT_VERIFY_SAMPLES", "VERIFY_CHUNK"]
 
 DEFAULT_VERIFY_SAMPLES = 1_000_000
 VERIFY_CHUNK = 65_536
@@ -109,9 +120,62 @@ class Verification:
                 "outputs": [o.to_dict() for o in self.outputs]}
 
 
+@dataclass(frozen=True, eq=False)
+class BlockDraws:
+    """What a verification block needs besides the model: the inputs' nominals, κ and
+    distributions (as a built problem has them), the tolerances and the verification seed.
+    Small and picklable (no cost functions), so that it can travel to worker processes."""
+
+    names: tuple[str, ...]
+    nominal: np.ndarray
+    kappa: np.ndarray
+    uniform: np.ndarray
+    t: np.ndarray
+    seed: int
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+
+def verify_block(model, draws: BlockDraws, block: int, rows: int, columns: int | None = None) -> np.ndarray:
+    """The model's (rows, m) outputs on block ``block`` of the verification draws (top level, so
+    that a worker process can run it; the same numbers in any process)."""
+    X = input_values(draws, draws.t, unit_deviations(draws, block_normals(draws.seed, block, rows, draws.dim)))
+    return check_output(model(X), X, draws.names, columns=columns)
+
+
+def check_sendable(model, backend) -> None:
+    """An :class:`~tolerance.errors.AllocationError` (one line, before any work) if the jobs of
+    ``backend`` could not take ``model`` to its workers: worker processes need it picklable (a
+    top-level function or an instance of an importable class); Dask pickles with cloudpickle,
+    which also takes lambdas and closures."""
+    if backend is None or backend.workers <= 1:
+        return
+    try:
+        pickle.dumps(model)
+        return
+    except Exception as exc:  # noqa: BLE001 - any pickling failure is the same answer
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    if isinstance(backend, DaskBackend):
+        try:
+            import cloudpickle
+
+            cloudpickle.dumps(model)
+            return
+        except Exception as exc:  # noqa: BLE001
+            why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    raise AllocationError(f"the model cannot be sent to the {backend.workers} workers of the verification ({why}); "
+                          "make it a top-level function or an instance of an importable class, or use one worker")
+
+
 def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int,
-                      chunk: int = VERIFY_CHUNK) -> Verification:
-    """Verify (D,) tolerances ``t`` of a built problem (see the module docstring)."""
+                      chunk: int = VERIFY_CHUNK, backend=None, job_model=None) -> Verification:
+    """Verify (D,) tolerances ``t`` of a built problem (see the module docstring).
+
+    ``backend`` of more than one worker: the blocks run there as jobs, which evaluate
+    ``job_model`` (default ``model``; e.g. the model on a single-threaded kernel).
+    """
     from scipy.stats import norm
 
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
@@ -120,28 +184,42 @@ def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int
         raise AllocationError(f"chunk must be a positive integer; got {chunk!r}")
     t = np.asarray(t, dtype=float)
     req = requirement
+    draws = BlockDraws(tuple(problem.names), problem.nominal, problem.kappa, problem.uniform, t, int(seed))
+    blocks = [(b, min(chunk, samples - a)) for b, a in enumerate(range(0, samples, chunk))]
     shift = None
     n = 0
     s1 = s2 = s3 = s4 = inside = None
-    for b, a in enumerate(range(0, samples, chunk)):
-        rows = min(chunk, samples - a)
-        X = input_values(problem, t, unit_deviations(problem, block_normals(seed, b, rows, problem.dim)))
-        Y = check_output(model(X), X, problem.names, columns=None if shift is None else shift.size)
-        if shift is None:
-            shift = Y[0].copy()  # power sums about a nearby value keep the moments accurate
-            s1 = s2 = s3 = s4 = np.zeros(Y.shape[1])
-            inside = np.zeros(Y.shape[1], dtype=np.int64)
-        c = Y - shift
-        c2 = c * c
-        s1, s2, s3, s4 = s1 + c.sum(0), s2 + c2.sum(0), s3 + (c2 * c).sum(0), s4 + (c2 * c2).sum(0)
-        if req.kind != "std":
-            ok = np.ones(Y.shape, dtype=bool)
-            if req.lower is not None:
-                ok &= Y >= req.lower
-            if req.upper is not None:
-                ok &= Y <= req.upper
-            inside += ok.sum(0)
-        n += rows
+
+    def outputs():  # (rows, m) per block, in block order
+        if backend is not None and backend.workers > 1 and len(blocks) > 1:
+            jm = model if job_model is None else job_model
+            with closing(backend.map_ordered(verify_block, [(jm, draws, b, rows) for b, rows in blocks])) as done:
+                for Y in done:
+                    if shift is not None and Y.shape[1] != shift.size:
+                        raise AllocationError(f"the model returned {Y.shape[1]} output columns; earlier {shift.size}")
+                    yield Y
+        else:
+            for b, rows in blocks:
+                yield verify_block(model, draws, b, rows, None if shift is None else shift.size)
+
+    with closing(outputs()) as results:
+        for Y in results:
+            rows = Y.shape[0]
+            if shift is None:
+                shift = Y[0].copy()  # power sums about a nearby value keep the moments accurate
+                s1 = s2 = s3 = s4 = np.zeros(Y.shape[1])
+                inside = np.zeros(Y.shape[1], dtype=np.int64)
+            c = Y - shift
+            c2 = c * c
+            s1, s2, s3, s4 = s1 + c.sum(0), s2 + c2.sum(0), s3 + (c2 * c).sum(0), s4 + (c2 * c2).sum(0)
+            if req.kind != "std":
+                ok = np.ones(Y.shape, dtype=bool)
+                if req.lower is not None:
+                    ok &= Y >= req.lower
+                if req.upper is not None:
+                    ok &= Y <= req.upper
+                inside += ok.sum(0)
+            n += rows
     z = float(norm.ppf(0.5 + req.confidence / 2))
     mu = s1 / n
     m2 = s2 / n - mu**2
@@ -171,11 +249,15 @@ def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int
 
 
 def verify(model, inputs, requirement, tolerances=None, *, samples: int = DEFAULT_VERIFY_SAMPLES, seed=None,
-           chunk: int = VERIFY_CHUNK, fixed=()) -> Verification:
+           chunk: int = VERIFY_CHUNK, fixed=(), backend=None, job_model=None) -> Verification:
     """Verify the inputs' tolerances, overridden by ``tolerances`` ({name: tolerance}).
 
     ``seed`` is the verification seed itself (``None``: a fresh one, recorded in the result).
+    ``backend`` (an open :mod:`~tolerance.simulation.backends` backend) of more than one
+    worker runs the blocks there, on ``job_model`` (default ``model``); the numbers do not change.
     """
     problem = build_problem(inputs, fixed, allocation=False)
     t = problem.tolerances_from_mapping(tolerances or {})
-    return verify_tolerances(model, problem, requirement, t, samples=samples, seed=resolve_seed(seed), chunk=chunk)
+    check_sendable(model if job_model is None else job_model, backend)
+    return verify_tolerances(model, problem, requirement, t, samples=samples, seed=resolve_seed(seed), chunk=chunk,
+                             backend=backend, job_model=job_model)
