@@ -499,6 +499,72 @@ def test_tradeoff_costs_increase_with_the_target():
     assert res[2].best_reachable == pytest.approx(math.sqrt(np.sum((A * 0.01 / KAPPA) ** 2)))
 
 
+# ----------------------------------------------------------------------------- where the verification runs
+
+
+def test_verification_on_worker_processes_is_bit_identical():
+    """The verification's blocks as jobs of two worker processes (each regenerates its draws from the
+    verification seed and the block index): the numbers of one process, bit for bit; the trade-off
+    opens its workers once for all its targets."""
+    from tolerance.analysis.allocation.verify import VERIFY_CHUNK
+
+    kw = dict(samples=10_000, verify_samples=2 * VERIFY_CHUNK + 1000, seed=SEED)  # three blocks, the last one short
+    one = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", **kw)
+    two = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", workers=2, **kw)
+    assert two.values == one.values and two.verified == one.verified and two.verified.samples == kw["verify_samples"]
+    a = tradeoff(stack, stack_inputs([Cost.reciprocal(b) for b in B]), Requirement(std_max=0.1), targets=[0.2, 0.1],
+                 method="rss", verify_samples=kw["verify_samples"], seed=SEED)
+    b = tradeoff(stack, stack_inputs([Cost.reciprocal(b) for b in B]), Requirement(std_max=0.1), targets=[0.2, 0.1],
+                 method="rss", verify_samples=kw["verify_samples"], seed=SEED, workers=2)
+    assert [r.verified for r in a] == [r.verified for r in b]
+
+
+def test_where_it_runs_is_checked_before_any_work(monkeypatch):
+    """An unreachable cluster, a model that cannot travel to worker processes and a backend given twice
+    are one-line errors before the model is called."""
+    from tolerance.errors import ClusterError
+    from tolerance.simulation import backends
+
+    calls = []
+
+    def counted(X):
+        calls.append(len(X))
+        return clutch(X)
+
+    monkeypatch.setattr(backends, "CONNECT_TIMEOUT", 1.0)
+    with pytest.raises(ClusterError, match="no Dask scheduler answered") as e:
+        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", cluster="tcp://127.0.0.1:1")
+    assert "\n" not in str(e.value)
+    with pytest.raises(AllocationError, match="cannot be sent to the 2 workers") as e:
+        allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", workers=2)
+    assert "\n" not in str(e.value)
+    with backends.LocalBackend(2) as b, pytest.raises(ClusterError, match="not both"):
+        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", backend=b, workers=2)
+    assert calls == []
+    allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", workers=2, verify=False)  # nothing travels
+
+
+def test_a_dask_backend_takes_what_cloudpickle_takes():
+    """Dask pickles with cloudpickle: a lambda travels to its workers; a lock does not."""
+    import threading
+
+    from tolerance.analysis.allocation.verify import check_sendable
+    from tolerance.simulation.backends import DaskBackend, LocalBackend
+
+    class TwoWorkers:  # what DaskBackend asks of its client here
+        def scheduler_info(self):
+            return {"workers": {"a": {}, "b": {}}}
+
+    dask = DaskBackend(TwoWorkers())
+    check_sendable(lambda X: X, dask)
+    lock = threading.Lock()
+    with pytest.raises(AllocationError, match="cannot be sent"):
+        check_sendable(lambda X, lock=lock: X, dask)
+    with pytest.raises(AllocationError, match="cannot be sent"):
+        check_sendable(lambda X: X, LocalBackend(2))
+    check_sendable(lambda X: X, LocalBackend(1))  # one process: nothing travels
+
+
 def test_result_is_frozen_and_serialises():
     res = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", seed=SEED, samples=10_000, verify_samples=20_000)
     assert isinstance(res, AllocationResult)

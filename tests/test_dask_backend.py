@@ -168,6 +168,54 @@ def test_map_ordered_yields_in_job_order(client):
     assert list(LocalBackend(1).map_ordered(first_slow, jobs[:2]))[1][0] == 1
 
 
+def pid_of(i):
+    return os.getpid()
+
+
+@pytest.mark.parametrize("context", [None, "spawn"])
+def test_local_backend_keeps_its_pool_while_open(context):
+    """Inside `with`, the job lists of a run share one pool of the start method asked for (the
+    allocation asks for spawn); outside, each list has its own, as before."""
+    jobs = [(i,) for i in range(4)]
+    with LocalBackend(2, mp_context=context) as b:
+        first, second = set(b.map_ordered(pid_of, jobs)), set(b.map_ordered(pid_of, jobs))
+        assert os.getpid() not in first | second and len(first | second) <= 2  # the same two processes
+    assert b._pool is None  # closed with the block
+    b = LocalBackend(2)
+    assert set(b.map_ordered(pid_of, jobs)).isdisjoint(b.map_ordered(pid_of, jobs))
+
+
+def test_blas_threads_are_set_and_put_back():
+    import threading
+
+    import scipy.optimize  # noqa: F401 - loads SciPy's OpenBLAS
+
+    from tolerance.simulation.blas import blas_threads, blas_threads_set
+
+    n = blas_threads()
+    if n is None:
+        pytest.skip("no OpenBLAS found in this process")
+    other = 1 if n != 1 else 2
+    entered, leave = threading.Event(), threading.Event()
+
+    def hold():
+        with blas_threads_set(other):
+            entered.set()
+            leave.wait(10)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    entered.wait(10)
+    with blas_threads_set(other):
+        assert blas_threads() == other
+    assert blas_threads() == other  # the other thread's block still runs
+    leave.set()
+    t.join()
+    assert blas_threads() == n
+    with blas_threads_set(None):
+        assert blas_threads() == n
+
+
 def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
     """The same statistics and per-rotor numbers as the local run, on a cluster reached through a
     scheduler file and on a fresh local:1 cluster; the backend is recorded."""

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tolerance.analysis.allocation.rig import linear_pose_surrogate, rig_inputs, rig_model
+from tolerance.analysis.allocation.verify import VERIFY_CHUNK
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
 from tolerance.study.study_file import load_study
@@ -140,11 +141,16 @@ def test_study_without_allocation_table_is_refused(tmp_path, capsys):
     assert err.count("\n") == 1 and "[allocation]" in err
 
 
+#: Fresh dockings of the small runs' verification: two blocks (65,536 and 4,464 rows), so that the
+#: workers run it as two jobs.
+SMALL_VERIFY = VERIFY_CHUNK + 4464
+
+
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("alloc")
-    p = _study(tmp, samples=1024, verify_samples=20000, tradeoff_targets="[0.95]", tradeoff_modes='["none", "II-2"]',
-               maxiter=15)
+    p = _study(tmp, samples=1024, verify_samples=SMALL_VERIFY, tradeoff_targets="[0.95]",
+               tradeoff_modes='["none", "II-2"]', maxiter=15)
     out = tmp / "run"
     assert main(["allocate", str(p), "-o", str(out), "--no-progress", "-q", "--check"]) == 0
     return p, out, json.loads((out / "allocation.json").read_text(encoding="utf-8"))
@@ -156,7 +162,7 @@ def test_allocate_writes_a_verified_allocation(small_run):
     for key in ("tolerances", "cost", "baseline", "target", "verification", "tradeoff", "settings"):
         assert key in a
     ver = a["verification"]
-    assert ver["samples"] == 20000 and ver["seed"] != a["seed"]
+    assert ver["samples"] == SMALL_VERIFY and ver["seed"] != a["seed"]
     lo, hi = ver["qualified_rate_ci"]
     assert lo <= ver["qualified_rate"] <= hi
     # the verified rate against its target: the Wilson lower bound reaches 99 % (PASS means exactly that)
@@ -187,8 +193,8 @@ def test_verification_is_an_independent_monte_carlo(small_run):
             tol[name] = v["allocated"] * f
     ver = verify(model, inputs, rig_requirement(st), tol, samples=20000, seed=12345)
     r = a["verification"]["qualified_rate"]
-    se = np.sqrt(r * (1 - r) / 20000)
-    assert abs(ver.rate - r) <= 4 * np.sqrt(2) * se
+    se = np.sqrt(r * (1 - r) / 20000 + r * (1 - r) / SMALL_VERIFY)  # of the difference of the two rates
+    assert abs(ver.rate - r) <= 4 * se
 
 
 def test_same_seed_same_allocation_and_report_rerenders(small_run, tmp_path):
@@ -211,18 +217,70 @@ def test_same_seed_same_allocation_and_report_rerenders(small_run, tmp_path):
     assert main(["report", str(out)]) == 0 and (out / "report.pdf").is_file()
 
 
-def test_tradeoff_is_the_same_in_worker_processes(small_run):
-    """The CLI computed the trade-off in worker processes (its default: the machine's cores);
-    one process gives the same numbers."""
-    import os
+def _numbers(d: dict) -> dict:
+    """An allocation.json's content without what depends on where it ran (times, provenance)."""
+    return {k: v for k, v in json.loads(json.dumps(d)).items() if k not in ("timing_s", "provenance", "schema_version")}
 
+
+@pytest.fixture(scope="module")
+def one_process(small_run):
+    """The small run's study again in one process (this process's threaded kernel, no worker processes)."""
     import tolerance
 
     p, out, a = small_run
-    assert a["provenance"]["workers"] == max(1, min(os.cpu_count() or 1, 4))
-    res = tolerance.run_allocation(load_study(out / "study.toml"), workers=1)
-    assert [pt.to_dict() for pt in res.tradeoff] == [{k: v for k, v in pt.items() if k != "tolerances"}
-                                                      for pt in a["tradeoff"]]
+    return tolerance.run_allocation(p, workers=1)
+
+
+def test_the_same_in_worker_processes(small_run, one_process):
+    """The CLI computed the trade-off points and the verification's two blocks in worker processes
+    (its default: the machine's cores); one process gives the same numbers, bit for bit."""
+    import os
+
+    p, out, a = small_run
+    workers = max(1, min(os.cpu_count() or 1, 4))
+    assert a["provenance"]["workers"] == workers and a["provenance"]["backend"] == {"kind": "local", "workers": workers}
+    assert a["provenance"]["job_threads"] == (1 if workers > 1 else a["provenance"]["threads"])
+    assert one_process.provenance["backend"] == {"kind": "local", "workers": 1}
+    assert _numbers(one_process.to_dict()) == _numbers(a)
+
+
+def test_the_same_on_a_dask_cluster(small_run, one_process, tmp_path):
+    """`tolerance allocate --cluster local:2` end to end: the trade-off points and the verification's
+    blocks as tasks of a local Dask cluster (whose workers run OpenBLAS on one thread, as Dask's
+    nannies set it, and the kernel on one thread); the numbers of one process, bit for bit."""
+    p, _, _ = small_run
+    out = tmp_path / "dask"
+    assert main(["allocate", str(p), "-o", str(out), "--no-progress", "-q", "--no-report",
+                 "--cluster", "local:2"]) == 0
+    a = json.loads((out / "allocation.json").read_text(encoding="utf-8"))
+    prov = a["provenance"]["backend"]
+    assert prov["kind"] == "dask" and prov["cluster"] == "local:2" and prov["workers"] == 2
+    assert a["provenance"]["workers"] == 1 and a["provenance"]["job_threads"] == 1
+    assert a["provenance"]["blas_threads"] == one_process.provenance["blas_threads"]
+    assert _numbers(one_process.to_dict()) == _numbers(a)
+
+
+@pytest.mark.parametrize("cluster, workers, says", [
+    ("tcp://127.0.0.1:1", None, "no Dask scheduler answered"),
+    ("local:2", "2", "--workers 2 and --cluster exclude each other"),
+])
+def test_cluster_errors_are_one_line_before_any_work(small_run, tmp_path, monkeypatch, capsys, cluster, workers,
+                                                     says):
+    from tolerance.analysis.allocation import rig_study
+    from tolerance.simulation import backends
+
+    def no_work(*a, **k):
+        raise AssertionError("the allocation started")
+
+    monkeypatch.setattr(backends, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(rig_study, "allocate", no_work)
+    p, _, _ = small_run
+    out = tmp_path / "o"
+    argv = ["allocate", str(p), "-o", str(out), "--no-progress", "--cluster", cluster]
+    rc = main(argv + ([] if workers is None else ["--workers", workers]))
+    err = capsys.readouterr().err
+    assert rc == 1 and err.count("\n") == 1 and says in err and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_contributions_are_the_linear_gap_variance_shares(small_run):

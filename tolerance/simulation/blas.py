@@ -1,8 +1,9 @@
 """OpenBLAS's thread count, read and set at run time, so that a job computes as its caller would.
 
 SciPy's SLSQP (the optimiser of a tolerance allocation) calls BLAS, and OpenBLAS on one
-thread gives it other last bits than OpenBLAS on several (measured: the same optimum to
-1e-7 relative, other iterates, sometimes one iteration more or fewer). A process's count
+thread gives it other last bits than OpenBLAS on several (measured with SciPy 1.17's
+OpenBLAS 0.3.30: 2, 3, 4 or 8 threads agree bit for bit, 1 thread does not; the optimum
+then agrees to about 1e-7 relative, after one iteration more or fewer). A process's count
 is OpenBLAS's default (the cores) or ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``, and
 Dask's nannies start their workers with ``OPENBLAS_NUM_THREADS=1``
 (``distributed.nanny.pre-spawn-environ``). A job that optimises therefore runs inside
@@ -19,9 +20,13 @@ from __future__ import annotations
 
 import ctypes
 import os
+import threading
 from contextlib import contextmanager
 
 __all__ = ["blas_threads", "blas_threads_set"]
+
+_LOCK = threading.Lock()
+_STATE: dict = {"blocks": 0, "restore": []}  # blocks running now; (library, count before) to put back
 
 #: (get, set) function names of the OpenBLAS builds: plain, 64-bit-integer and SciPy's prefixed ones.
 _SYMBOLS = (
@@ -66,17 +71,32 @@ def blas_threads() -> int | None:
 
 @contextmanager
 def blas_threads_set(n: int | None):
-    """Every loaded OpenBLAS on ``n`` threads inside the block (as before afterwards); None: unchanged.
+    """Every loaded OpenBLAS on ``n`` threads inside the block (as before once no block is left);
+    None: unchanged.
 
-    Only the builds loaded when the block starts are set: import what loads them first."""
-    libs = [] if n is None else _libraries()
-    before = [int(get()) for get, _ in libs]
+    Only the builds loaded when the first block starts are set: import what loads them first.
+    The count is the process's, so blocks in several threads (a Dask worker with ``--nthreads``
+    above 1) share it: it is set when the first starts and put back when the last ends. Blocks
+    that ask for different counts at once get the first one's."""
+    if n is None:
+        yield
+        return
+    with _LOCK:
+        if _STATE["blocks"] == 0:
+            libs = _libraries()
+            before = [int(get()) for get, _ in libs]
+            for (_, put), was in zip(libs, before, strict=True):
+                if was != n:
+                    put(int(n))
+            _STATE["restore"] = list(zip(libs, before, strict=True))
+        _STATE["blocks"] += 1
     try:
-        for (_, put), was in zip(libs, before, strict=True):
-            if was != n:
-                put(int(n))
         yield
     finally:
-        for (get, put), was in zip(libs, before, strict=True):
-            if int(get()) != was:
-                put(was)
+        with _LOCK:
+            _STATE["blocks"] -= 1
+            if _STATE["blocks"] == 0:
+                for (get, put), was in _STATE["restore"]:
+                    if int(get()) != was:
+                        put(was)
+                _STATE["restore"] = []
