@@ -6,7 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from tolerance.analysis.allocation.rig import linear_pose_surrogate, rig_inputs, rig_model
+from tolerance.analysis.allocation.rig import (
+    linear_pose_surrogate,
+    rig_inputs,
+    rig_model,
+    rig_requirement,
+)
 from tolerance.analysis.allocation.verify import VERIFY_CHUNK
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
@@ -98,6 +103,22 @@ def test_surrogate_reproduces_the_docking_model(study):
     assert np.all(np.abs(r - rs) <= 4 * se), (r, rs)
 
 
+def test_the_rig_model_verifies_in_forked_worker_processes(study):
+    """The generic verify() of the rig model on worker processes of the default start method (fork,
+    from this process, which has run the threaded kernel): they evaluate model.for_workers(), the
+    single-threaded kernel, and give this process's numbers bit for bit."""
+    from tolerance.analysis.allocation.verify import verify
+    from tolerance.simulation.backends import LocalBackend
+
+    model, inputs = rig_model(study, ["II-2"])
+    assert model.for_workers().threads == 1 and model.threads is None
+    req = rig_requirement(study)
+    here = verify(model, inputs, req, samples=VERIFY_CHUNK + 4464, seed=3)  # the threaded kernel, in this process
+    with LocalBackend(2) as b:
+        there = verify(model, inputs, req, samples=VERIFY_CHUNK + 4464, seed=3, backend=b)
+    assert there == here
+
+
 @pytest.mark.parametrize("edit, field, words", [
     (lambda t: t.replace('select = "alpha"', 'select = "alfa"'), "allocation.variables[3].select", ["unknown", "alfa"]),
     (lambda t: t.replace('select = "static.angle"     # Δθ, Δα, Δβ of every link\nunit = "arcsec"',
@@ -180,7 +201,6 @@ def test_allocate_writes_a_verified_allocation(small_run):
 def test_verification_is_an_independent_monte_carlo(small_run):
     """Re-verify the written tolerances with the docking model on other fresh draws: the rate
     agrees with the recorded one within 4 binomial standard errors."""
-    from tolerance.analysis.allocation.rig import rig_requirement
     from tolerance.analysis.allocation.verify import verify
 
     p, out, a = small_run

@@ -14,7 +14,7 @@ from .montecarlo import CHUNK, CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
 from .problem import build_problem
 from .result import AllocationResult
 from .sampling import resolve_seed, verification_seed
-from .verify import DEFAULT_VERIFY_SAMPLES, check_sendable, verify_tolerances
+from .verify import DEFAULT_VERIFY_SAMPLES, check_sendable, verify_tolerances, worker_model
 
 __all__ = ["allocate", "tradeoff"]
 
@@ -59,8 +59,9 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     scheduler file or a cluster object; ``client``: a ``distributed.Client``, left open),
     or an open ``backend`` (:mod:`tolerance.simulation.backends`, left open). It is opened
     before any work (an unreachable cluster is a :class:`~tolerance.errors.ClusterError`);
-    the model must then be picklable (Dask: by cloudpickle). The optimiser's CRN evaluations
-    stay in this process. None of these changes a number.
+    the model must then be picklable (Dask: by cloudpickle); a model with a ``for_workers()``
+    method has the workers evaluate what it returns (the rig model: its single-threaded
+    kernel). The optimiser's CRN evaluations stay in this process. None of these changes a number.
     """
     req = check_requirement(requirement, method)
     if start not in ("rss", "given", "upper"):
@@ -80,11 +81,11 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     if backend is not None:
         if cluster is not None or client is not None or int(workers) != 1:
             raise ClusterError("give either backend= or workers= / cluster= / client=, not both")
-        check_sendable(model, backend if verify else None)
+        check_sendable(worker_model(model), backend if verify else None)
         return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
                          margin, on_infeasible, maxiter, start, backend)
     with open_backend(workers=workers, cluster=cluster, client=client) as opened:  # reached before any work
-        check_sendable(model, opened if verify else None)
+        check_sendable(worker_model(model), opened if verify else None)
         return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
                          margin, on_infeasible, maxiter, start, opened)
 

@@ -17,6 +17,7 @@ mode), by the compiled engine where it applies.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -116,6 +117,12 @@ class RigModel:
     def pose_errors(self, X) -> np.ndarray:
         """``[dz (mm), tilt_x, tilt_y (rad)]`` of each docking and mode, ``(N, m, 3)``."""
         return self._dock(np.asarray(X, dtype=float), pose=True)
+
+    def for_workers(self) -> RigModel:
+        """The model that worker processes evaluate (:func:`~tolerance.analysis.allocation.verify.verify`):
+        the same on the single-threaded kernel, one per process (and safe in a process forked from one
+        that has run the threaded kernel)."""
+        return dataclasses.replace(self, threads=1)
 
 
 @dataclass(frozen=True, eq=False)

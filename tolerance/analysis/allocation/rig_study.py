@@ -6,6 +6,12 @@ allocation on the same draws (a shortfall of the surrogate raises the surrogate'
 target and the allocation is repeated), verifies it on fresh dockings, and verifies the
 baseline and every point of the trade-off. With ``optimiser = "engine"`` the optimiser
 evaluates the docking model directly (slower, no surrogate).
+
+Where it runs (docs/allocation.md#where-it-runs): the optimiser in this process, on the
+threaded kernel; the trade-off points (one job per mode and target) and, with more than one
+worker, the verification's blocks on the backend of ``workers`` / ``cluster`` / ``client``
+(:mod:`~tolerance.simulation.backends`), on the single-threaded kernel. The numbers do not
+depend on it.
 """
 
 from __future__ import annotations
@@ -360,7 +366,6 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
     # spawn: this process runs the threaded (OpenMP) kernel before the jobs, and a fork after that is not safe
     with open_backend(workers=workers, cluster=cluster, client=client, mp_context="spawn") as backend:
         job_threads = backend.kernel_threads(used_engine)  # a job's: 1 in a worker, else this process's
-        job_model = dataclasses.replace(model, threads=job_threads)
         backend_info = backend.describe()
         t0 = clock.elapsed()
         try:
@@ -382,12 +387,12 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
         timing["surrogate"] = round(build, 3)
         timing["optimiser"] = round(clock.elapsed() - t0 - build, 3)
         t1 = clock.elapsed()
-        ver = verify(model, inputs, requirement, res.tolerances, samples=verify_samples, seed=vseed, backend=backend,
-                     job_model=job_model)
+        # with more than one worker, in blocks there (on model.for_workers(), the single-threaded kernel)
+        ver = verify(model, inputs, requirement, res.tolerances, samples=verify_samples, seed=vseed, backend=backend)
         base_ver = None
         if res.baseline is not None and res.baseline.feasible:
             base_ver = verify(model, inputs, requirement, res.baseline.tolerances, samples=verify_samples, seed=vseed,
-                              backend=backend, job_model=job_model)
+                              backend=backend)
         timing["verification"] = round(clock.elapsed() - t1, 3)
         if progress is not None:
             progress("allocations", 1, n_steps)

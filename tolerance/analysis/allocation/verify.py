@@ -39,7 +39,7 @@ from .problem import build_problem
 from .sampling import block_normals, input_values, resolve_seed, unit_deviations
 
 __all__ = ["OutputCheck", "Verification", "BlockDraws", "verify", "verify_tolerances", "verify_block",
-           "check_sendable", "DEFAULT_VERIFY_SAMPLES", "VERIFY_CHUNK"]
+           "worker_model", "check_sendable", "DEFAULT_VERIFY_SAMPLES", "VERIFY_CHUNK"]
 
 DEFAULT_VERIFY_SAMPLES = 1_000_000
 VERIFY_CHUNK = 65_536
@@ -145,6 +145,12 @@ def verify_block(model, draws: BlockDraws, block: int, rows: int, columns: int |
     return check_output(model(X), X, draws.names, columns=columns)
 
 
+def worker_model(model):
+    """What worker processes evaluate for ``model``: ``model.for_workers()`` if it has it, else ``model``."""
+    fn = getattr(model, "for_workers", None)
+    return fn() if callable(fn) else model
+
+
 def check_sendable(model, backend) -> None:
     """An :class:`~tolerance.errors.AllocationError` (one line, before any work) if the jobs of
     ``backend`` could not take ``model`` to its workers: worker processes need it picklable (a
@@ -170,11 +176,11 @@ def check_sendable(model, backend) -> None:
 
 
 def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int,
-                      chunk: int = VERIFY_CHUNK, backend=None, job_model=None) -> Verification:
+                      chunk: int = VERIFY_CHUNK, backend=None) -> Verification:
     """Verify (D,) tolerances ``t`` of a built problem (see the module docstring).
 
     ``backend`` of more than one worker: the blocks run there as jobs, which evaluate
-    ``job_model`` (default ``model``; e.g. the model on a single-threaded kernel).
+    :func:`worker_model` of ``model`` (the rig model: on its single-threaded kernel).
     """
     from scipy.stats import norm
 
@@ -192,8 +198,8 @@ def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int
 
     def outputs():  # (rows, m) per block, in block order
         if backend is not None and backend.workers > 1 and len(blocks) > 1:
-            jm = model if job_model is None else job_model
-            with closing(backend.map_ordered(verify_block, [(jm, draws, b, rows) for b, rows in blocks])) as done:
+            jobs = [(worker_model(model), draws, b, rows) for b, rows in blocks]
+            with closing(backend.map_ordered(verify_block, jobs)) as done:
                 for Y in done:
                     if shift is not None and Y.shape[1] != shift.size:
                         raise AllocationError(f"the model returned {Y.shape[1]} output columns; earlier {shift.size}")
@@ -249,15 +255,15 @@ def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int
 
 
 def verify(model, inputs, requirement, tolerances=None, *, samples: int = DEFAULT_VERIFY_SAMPLES, seed=None,
-           chunk: int = VERIFY_CHUNK, fixed=(), backend=None, job_model=None) -> Verification:
+           chunk: int = VERIFY_CHUNK, fixed=(), backend=None) -> Verification:
     """Verify the inputs' tolerances, overridden by ``tolerances`` ({name: tolerance}).
 
     ``seed`` is the verification seed itself (``None``: a fresh one, recorded in the result).
     ``backend`` (an open :mod:`~tolerance.simulation.backends` backend) of more than one
-    worker runs the blocks there, on ``job_model`` (default ``model``); the numbers do not change.
+    worker runs the blocks there, on :func:`worker_model` of ``model``; the numbers do not change.
     """
     problem = build_problem(inputs, fixed, allocation=False)
     t = problem.tolerances_from_mapping(tolerances or {})
-    check_sendable(model if job_model is None else job_model, backend)
+    check_sendable(worker_model(model), backend)
     return verify_tolerances(model, problem, requirement, t, samples=samples, seed=resolve_seed(seed), chunk=chunk,
-                             backend=backend, job_model=job_model)
+                             backend=backend)
