@@ -180,7 +180,7 @@ def test_local_backend_keeps_its_pool_while_open(context):
     with LocalBackend(2, mp_context=context) as b:
         first, second = set(b.map_ordered(pid_of, jobs)), set(b.map_ordered(pid_of, jobs))
         assert os.getpid() not in first | second and len(first | second) <= 2  # the same two processes
-    assert b._pool is None  # closed with the block
+    assert set(b.map_ordered(pid_of, jobs)).isdisjoint(first | second)  # closed with the block: a new pool
     b = LocalBackend(2)
     assert set(b.map_ordered(pid_of, jobs)).isdisjoint(b.map_ordered(pid_of, jobs))
 
