@@ -268,6 +268,7 @@ def test_the_same_on_a_dask_cluster(small_run, one_process, tmp_path):
     """`tolerance allocate --cluster local:2` end to end: the trade-off points and the verification's
     blocks as tasks of a local Dask cluster (whose workers run OpenBLAS on one thread, as Dask's
     nannies set it, and the kernel on one thread); the numbers of one process, bit for bit."""
+    pytest.importorskip("distributed")
     p, _, _ = small_run
     out = tmp_path / "dask"
     assert main(["allocate", str(p), "-o", str(out), "--no-progress", "-q", "--no-report",
