@@ -431,9 +431,22 @@ def _client_within(distributed, address: str, timeout: float):
     return made["client"]
 
 
+def _tls_missing(what: str) -> str:
+    return (f"{what}: tls:// needs the client's certificates: set distributed.comm.tls.ca-file, "
+            "distributed.comm.tls.client.cert and .key in the Dask configuration (docs/cluster.md#tls)")
+
+
 def _connect(address: str, timeout: float, *, spec: str | None, what: str) -> DaskBackend:
     """A client of the scheduler at ``address`` that has at least one worker, within ``timeout`` s."""
     distributed = _import_distributed()
+    if address.startswith("tls://"):
+        from distributed.security import Security
+
+        tls = Security()  # the client's side, from the Dask configuration
+        if not (tls.tls_ca_file and tls.tls_client_cert):
+            # refused before any client is made: a client whose start failed closes itself later, when it
+            # is garbage-collected, and can deadlock a cluster being closed then
+            raise ClusterError(_tls_missing(what))
     try:
         client = _client_within(distributed, address, timeout)
     except (OSError, TimeoutError) as exc:
@@ -444,9 +457,7 @@ def _connect(address: str, timeout: float, *, spec: str | None, what: str) -> Da
     except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration (a TypeError in distributed)
         reason = " ".join(str(exc).split())
         if address.startswith("tls://") and ("ssl" in reason.lower() or "tls" in reason.lower()):
-            raise ClusterError(f"{what}: tls:// needs the client's certificates: set distributed.comm.tls.ca-file, "
-                               "distributed.comm.tls.client.cert and .key in the Dask configuration "
-                               "(docs/cluster.md#tls)") from None
+            raise ClusterError(_tls_missing(what)) from None
         raise ClusterError(f"{what}: cannot connect ({reason})") from None
     try:
         client.wait_for_workers(1, timeout=timeout)
