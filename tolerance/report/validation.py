@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 from ..summaries.validation import CRITERION_NAMES as _CRIT
-from ..summaries.validation import VERDICT_LABELS, interpretation, overall_verdict, verdict_text
+from ..summaries.validation import (
+    NO_SAMPLES_NOTE,
+    VERDICT_LABELS,
+    interpretation,
+    overall_verdict,
+    verdict_text,
+)
 from . import validation_figures as VF
 from .formatting import kv
 from .plotting import to_svg
@@ -71,6 +77,9 @@ def validation_context(val: dict, figures: list[dict]) -> dict:
                        "header": ["group"] + [f"{t} {sym}" for sym in ("max(Δ)", "σ(Δ)")
                                               for t in ("KS", "AD", "Welch", "TOST")],
                        "rows": rows, "kv": False, "left": 1, "note": ""})
+    elif val["simulation"].get("has_samples") is False and tables:
+        said = NO_SAMPLES_NOTE[0].upper() + NO_SAMPLES_NOTE[1:]
+        tables[-1]["note"] = f"{tables[-1]['note']} {said}".strip()
     verdicts = [{"verdict": v["verdict"], "label": VERDICT_LABELS[v["verdict"]],
                  "css": v["verdict"].replace(" ", ""), "criterion": _CRIT[v["criterion"]], "group": v["group"],
                  "text": verdict_text(v, val)}

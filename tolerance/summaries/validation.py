@@ -12,7 +12,7 @@ from ..quantities import INDEX_SYMBOL, INDEXES, index_field
 from ..summary import Summary, Table
 
 __all__ = ["validation_summary", "verdict_text", "overall_verdict", "interpretation", "CRITERION_NAMES",
-           "VERDICT_LABELS"]
+           "VERDICT_LABELS", "NO_SAMPLES_NOTE"]
 
 #: What each criterion checks, in words.
 CRITERION_NAMES = {"deviation": "deviation rate of the mean", "decline": "decline-rate deviation",
@@ -20,6 +20,10 @@ CRITERION_NAMES = {"deviation": "deviation rate of the mean", "decline": "declin
                    "ks": "Kolmogorov–Smirnov", "anderson": "Anderson–Darling", "welch": "Welch t-test",
                    "none": "no criterion applied"}
 _TEST_NAMES = {"ks": "Kolmogorov–Smirnov", "anderson": "Anderson–Darling", "welch": "Welch t"}
+#: Said when the simulation run kept no per-rotor samples, so that the tests are not silently missing.
+NO_SAMPLES_NOTE = ("the simulation run kept no per-rotor samples, so the two-sample tests against the simulated "
+                   "distribution (Kolmogorov–Smirnov, Anderson–Darling, Welch, TOST) were not computed; run the "
+                   "study with --keep-samples (or validate without --simulation) to have them.")
 
 
 def _pv(t: dict) -> str:
@@ -218,6 +222,7 @@ def validation_summary(val: dict) -> Summary:
           for v in val["verdicts"]),
         "",
         *([textwrap.fill("Note: " + note, 110), ""] if (note := interpretation(val)) else []),
+        *([textwrap.fill("Note: " + NO_SAMPLES_NOTE, 110), ""] if sim.get("has_samples") is False else []),
         "VERDICT: " + overall_verdict(val),
     ]
     return Summary(f"{val['study']['title']}: validation against {val['measurements']['file']}", blocks)
