@@ -171,21 +171,17 @@ def test_map_ordered_yields_in_job_order(client):
     assert list(LocalBackend(1).map_ordered(first_slow, jobs[:2]))[1][0] == 1
 
 
-def worker_pid(i):
-    return i, os.getpid()
-
-
-def test_local_pool_is_started_once_and_stopped_on_close():
-    """A pool backend keeps its worker processes from one map to the next (an adaptive run maps once per
-    round) and stops them on close; results stay in job order."""
-    with LocalBackend(2) as b:
-        first = list(b.map_ordered(worker_pid, [(i,) for i in range(6)]))
-        pool = b._pool
-        second = list(b.map_ordered(worker_pid, [(i,) for i in range(6)]))
-        assert b._pool is pool and [r[0] for r in first] == [r[0] for r in second] == list(range(6))
-        assert {p for _, p in second} <= {p for _, p in first} | set(pool._processes)
-        assert os.getpid() not in {p for _, p in first + second}
-    assert b._pool is None
+def test_an_equal_shared_argument_is_scattered_once_per_backend(client, monkeypatch):
+    """A run that maps many times (an adaptive run's rounds, the second pass) sends an equal task once,
+    even as a new object; a different one is sent again."""
+    sent = []
+    with DaskBackend(client) as b:
+        real = b.client.scatter
+        monkeypatch.setattr(b.client, "scatter", lambda obj, **kw: sent.append(obj) or real(obj, **kw))
+        for shared in (np.arange(1000.0), np.arange(1000.0), np.arange(1001.0)):
+            got = list(b.map_ordered(first_slow, [(i, 3, shared) for i in range(1, 4)]))
+            assert all(np.array_equal(g[2], shared) for g in got)
+    assert [len(x) for x in sent] == [1000, 1001]
 
 
 def pid_of(i):
@@ -200,6 +196,7 @@ def test_local_backend_keeps_its_pool_while_open(context):
     with LocalBackend(2, mp_context=context) as b:
         first, second = set(b.map_ordered(pid_of, jobs)), set(b.map_ordered(pid_of, jobs))
         assert os.getpid() not in first | second and len(first | second) <= 2  # the same two processes
+        assert [r[0] for r in b.map_ordered(first_slow, [(i, 4, None) for i in range(4)])] == [0, 1, 2, 3]  # in order
     assert set(b.map_ordered(pid_of, jobs)).isdisjoint(first | second)  # closed with the block: a new pool
     b = LocalBackend(2)
     assert set(b.map_ordered(pid_of, jobs)).isdisjoint(b.map_ordered(pid_of, jobs))
@@ -253,6 +250,7 @@ def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
         prov = res.provenance["backend"]
         assert prov["kind"] == "dask" and prov["cluster"] == cluster
         assert prov["workers"] == (2 if cluster == str(f) else 1)
+        assert res.provenance["workers"] == prov["workers"]  # the cluster's workers, not --workers' 1
         assert res.provenance["chunk_size"] >= backends.DASK_MIN_CHUNK
     assert local.provenance["backend"] == {"kind": "local", "workers": 1}
 

@@ -218,8 +218,7 @@ class _Bars:
         self._bar("", self.total, self.unit).update(n)
 
     def stages(self, stage: str, n: int, total: int) -> None:
-        unit = {"model": "row", "analysis": "output"}.get(stage, "rotor" if "pass" in stage else "step")
-        self._bar(stage, total, unit).update(n)
+        self._bar(stage, total, {"model": "row", "analysis": "output"}.get(stage, "step")).update(n)
 
     def block(self, check) -> None:
         """After an adaptive block: its number and the largest 2·s/δ so far, beside the rotor bar."""
@@ -250,7 +249,7 @@ class _Bars:
     @property
     def second_pass_callback(self):
         """The exact percentiles' second pass over the rotors (reading back or simulating again)."""
-        return (lambda n: self.stages("percentiles, second pass", n, self.total)) if self.enabled else None
+        return (lambda n: self._bar("percentiles, second pass", self.total, self.unit).update(n)) if self.enabled else None
 
 
 def _parser() -> argparse.ArgumentParser:

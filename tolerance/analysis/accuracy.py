@@ -283,7 +283,7 @@ def run_study(
         else:
             # a pool or a cluster simulates as many adaptive blocks at once as it has workers, one job
             # each; the rule is checked block by block, in order, so the numbers do not depend on it
-            ahead = backend.workers if backend.workers > 1 else 1
+            ahead = backend.workers  # ≥ 1
             if ahead > 1:
                 chunk = plan.block_rotors
 

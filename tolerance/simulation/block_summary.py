@@ -98,51 +98,42 @@ class BlockSummary:
     modes: dict[str, ModeSummary]
 
 
-def _block_sums(v: np.ndarray) -> tuple:
-    """Per random block (the rows of ``v``, ``(blocks, rotors)``): n, Σv and the central sums
-    Σd, Σd², Σd³, Σd⁴ about the block's own mean. A reduction along a contiguous row is the
-    same pairwise summation as ``np.sum`` of that row alone, so every number equals the
-    block-by-block sums."""
+def _central(v: np.ndarray, orders: int) -> np.ndarray:
+    """Per row of ``v`` (``(blocks, values)``, one random block each): n, Σv and the central sums
+    Σd … Σdᵏ (k = ``orders``, 2 or 4) about the row's own mean. A reduction along a contiguous
+    row is the same pairwise summation as ``np.sum`` of that row alone, so every number equals
+    the block-by-block sums."""
     s = v.sum(axis=1)
     d = v - (s / v.shape[1])[:, None]
     d2 = d * d
-    return s, d.sum(axis=1), d2.sum(axis=1), (d2 * d).sum(axis=1), (d2 * d2).sum(axis=1)
+    cols = [np.full(v.shape[0], float(v.shape[1])), s, d.sum(axis=1), d2.sum(axis=1)]
+    if orders == 4:
+        cols += [(d2 * d).sum(axis=1), (d2 * d2).sum(axis=1)]
+    return np.column_stack(cols)
+
+
+def _by_block(x: np.ndarray) -> list[np.ndarray]:
+    """``x`` (rotors from a block start) as ``(blocks, RNG_BLOCK)`` whole blocks, then the partial one."""
+    full = x.size // RNG_BLOCK * RNG_BLOCK
+    return [v for v in (x[:full].reshape(-1, RNG_BLOCK), x[full:].reshape(1, -1)) if v.size]
 
 
 def _rows(x: np.ndarray, lo: int) -> np.ndarray:
     """Moment rows of the random blocks that ``x`` (rotors from ``lo``, a block start) spans."""
-    full = x.size // RNG_BLOCK * RNG_BLOCK
-    parts = []
-    for v in (x[:full].reshape(-1, RNG_BLOCK), x[full:].reshape(1, -1)):  # whole blocks, then a partial one
-        if v.size:
-            parts.append(np.column_stack([np.full(v.shape[0], float(v.shape[1])), *_block_sums(v)]))
-    return np.concatenate(parts).reshape(-1, _ROW) if parts else np.zeros((0, _ROW))
+    parts = [_central(v, 4) for v in _by_block(x)]
+    return np.concatenate(parts) if parts else np.zeros((0, _ROW))
 
 
 def _log_rows(x: np.ndarray) -> np.ndarray:
     """Log-moment rows of the random blocks that ``x`` spans (a block without a positive value: zeros)."""
     if x.size and x.min() > 0:  # every value positive (the gaps of a docking): whole blocks at once
-        y = np.log(x)
-        full = y.size // RNG_BLOCK * RNG_BLOCK
-        parts = []
-        for v in (y[:full].reshape(-1, RNG_BLOCK), y[full:].reshape(1, -1)):
-            if v.size:
-                s = v.sum(axis=1)
-                d = v - (s / v.shape[1])[:, None]
-                parts.append(np.column_stack([np.full(v.shape[0], float(v.shape[1])), s, d.sum(axis=1),
-                                              (d * d).sum(axis=1)]))
-        return np.concatenate(parts).reshape(-1, _LOG_ROW)
-    out = []
-    for a in range(0, x.size, RNG_BLOCK):
+        return np.concatenate([_central(v, 2) for v in _by_block(np.log(x))])
+    parts = []
+    for a in range(0, x.size, RNG_BLOCK):  # the positive values of each block
         v = x[a : a + RNG_BLOCK]
         y = np.log(v[v > 0])
-        if y.size == 0:
-            out.append((0.0, 0.0, 0.0, 0.0))
-            continue
-        s = float(np.sum(y))
-        d = y - s / y.size
-        out.append((y.size, s, float(np.sum(d)), float(np.sum(d * d))))
-    return np.array(out, dtype=np.float64).reshape(-1, _LOG_ROW)
+        parts.append(_central(y[None, :], 2) if y.size else np.zeros((1, _LOG_ROW)))
+    return np.concatenate(parts) if parts else np.zeros((0, _LOG_ROW))
 
 
 def _histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

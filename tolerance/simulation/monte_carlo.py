@@ -139,13 +139,9 @@ def monte_carlo(
         if progress is not None:
             progress(len(mx))
 
-    try:
-        with closing(run.map_ordered(simulate_blocks, jobs)) as results:  # in block order, on every backend
-            for lo, res in results:
-                store(lo, res)
-    finally:
-        if run is not backend:  # a pool started here stops here
-            run.close()
+    with closing(run.map_ordered(simulate_blocks, jobs)) as results:  # in block order, on every backend
+        for lo, res in results:
+            store(lo, res)
     return out
 
 
@@ -167,12 +163,8 @@ def _ordered(backend: Backend | None, workers: int, fn, args: list):
     """``fn(*a)`` for each ``a`` of ``args``, in order, on ``backend`` (default: this process, or
     ``workers`` local processes)."""
     run = backend if backend is not None else LocalBackend(workers)
-    try:
-        with closing(run.map_ordered(fn, args)) as results:
-            yield from results
-    finally:
-        if run is not backend:  # a pool started here stops here
-            run.close()
+    with closing(run.map_ordered(fn, args)) as results:  # a LocalBackend made here (not in `with`) keeps no pool
+        yield from results
 
 
 @dataclass(frozen=True, eq=False)
