@@ -1,7 +1,7 @@
 """The ahead-of-time docking kernel: numba's rotor-range kernel built once into an object file,
 loaded later without numba.
 
-:func:`build` (numba needed) compiles ``numba_engine.run_range`` and
+:func:`build` (numba needed) compiles the lane kernel ``numba_lanes.run_range`` and
 ``numba_kernels.link_constants`` behind small C-ABI entry points (generated from the argument
 types that :func:`~.compiled.kernel_args` hands the kernel: an array is its data pointer and
 its shape, a bool or int an ``int64``, a float a ``double``) and writes the machine code numba's
@@ -12,7 +12,8 @@ run rotor chunks side by side.
 
 The cache is ``$TOLERANCE_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/tolerance/kernels``
 (``~/.cache/tolerance/kernels``), one folder per key: the sha256 of the kernel's sources
-(``numba_engine.py``, ``numba_kernels.py``, ``compiled.py``, this file), the numba and
+(``numba_engine.py``, ``numba_lanes.py``, ``numba_kernels.py``, ``lanes.py``, ``compiled.py``,
+this file), the numba and
 llvmlite versions, the target triple and the host CPU's name and features. A missing, stale
 or unreadable kernel is not an error: :func:`load` returns None and the engine runs on
 numba. ``TOLERANCE_AOT=0`` turns this loader off.
@@ -45,7 +46,7 @@ __all__ = ["enabled", "cache_root", "key", "kernel_dir", "build", "load", "Kerne
 #: Bump to invalidate every cached kernel (a change of the C ABI below).
 ABI = 1
 _HERE = Path(__file__).resolve().parent
-_SOURCES = ("numba_engine.py", "numba_kernels.py", "compiled.py", "aot_kernel.py")
+_SOURCES = ("numba_engine.py", "numba_lanes.py", "numba_kernels.py", "lanes.py", "compiled.py", "aot_kernel.py")
 _RUN, _LC = "tol_run_range", "tol_link_constants"
 _DTYPES = {"<f8": "float64", "<i8": "int64", "|b1": "bool"}
 
@@ -357,8 +358,8 @@ def build(sig: list) -> Path:
     from numba import types as nbt
     from numba.core.compiler_lock import global_compiler_lock
 
-    from .numba_engine import run_range
     from .numba_kernels import link_constants
+    from .numba_lanes import run_range
 
     params = list(inspect.signature(run_range.py_func).parameters)[3:]
     if [s[0] for s in sig] != params:

@@ -41,6 +41,8 @@ _GAP_KINDS = {"axial": 0, "distance": 1}
 _PAR_CHUNK = 256
 #: Rotors per chunk that a thread of the ahead-of-time loader takes at a time.
 _AOT_CHUNK = 2048
+#: Rotors per lane vector of the lane kernel (``lanes.WIDTH``; its work arrays hold this many rotors').
+_LANES = 4
 
 # --------------------------------------------------------------------------- threads
 
@@ -189,7 +191,7 @@ def kernel_args(rig: Rig, scenario, modes, comp: Compensation, options, tT, dq, 
                   mode_kind=mode_kind, mode_iter=mode_iter, kappa=float(comp.kappa), lam=float(comp.lam),
                   k_max=k_max, need_eps0=bool(need_eps0), fm=bool(matmul_uses_fma()))
     # the augmented system of method I, its solution, the gaps
-    work_shapes = dict(Ab=(6, n + 1), x=(n,), g=(pts.shape[0],))
+    work_shapes = dict(Ab=(6, n + 1), x=(_LANES * n,), g=(_LANES * pts.shape[0],))
     outputs = dict(out_max=np.empty((n_modes, N)), out_std=np.empty((n_modes, N)),
                    out_ok=np.empty((n_modes, N), dtype=np.bool_), want_pose=bool(pose),
                    out_pose=np.empty((n_modes, N if pose else 0, 3)))  # never touched without ``pose``

@@ -78,17 +78,18 @@ from .numba_kernels import (
     inverse,
     link_table,
     load,
-    madd,
     mul,
     mul_row,
     np_sum,
+    pose_with_error,
     rows,
     solve,
     tails,
     vee,
 )
+from .numba_lanes import run_range
 
-__all__ = ["run_range", "run_serial", "run_parallel"]
+__all__ = ["scalar_range", "run_reference", "run_serial", "run_parallel"]
 
 
 # --------------------------------------------------------------------------- rotor loop
@@ -101,20 +102,8 @@ def _execute(q, U, T, Ti, dq, e_static, ks, mcols, limits, pts, gap_kind,
     errors ``e_static[ks]`` and the rotor's motion errors ``dq[r]`` along the joint columns ``mcols[0]``;
     gap indexes into ``out_*[mi, r]``, and with ``want_pose`` the pose components
     ``[E[2,3], E[2,1], −E[2,0]]`` into ``out_pose[mi, r]``."""
-    d0, d1, d2, w0, w1, w2 = end_frame_error(U, actual_errors(rows(e_static, ks), dq, r, rows(mcols, 0)))
-    # M = T + T·Δ(ε) (Eq. 11); T·Δ as the k-ordered product without its zero terms
-    M = (T[0] + madd(fm, T[2], -w1, T[1] * w2),
-         T[1] + madd(fm, T[2], w0, T[0] * (-w2)),
-         T[2] + madd(fm, T[1], -w0, T[0] * w1),
-         T[3] + madd(fm, T[2], d2, madd(fm, T[1], d1, T[0] * d0)),
-         T[4] + madd(fm, T[6], -w1, T[5] * w2),
-         T[5] + madd(fm, T[6], w0, T[4] * (-w2)),
-         T[6] + madd(fm, T[5], -w0, T[4] * w1),
-         T[7] + madd(fm, T[6], d2, madd(fm, T[5], d1, T[4] * d0)),
-         T[8] + madd(fm, T[10], -w1, T[9] * w2),
-         T[9] + madd(fm, T[10], w0, T[8] * (-w2)),
-         T[10] + madd(fm, T[9], -w0, T[8] * w1),
-         T[11] + madd(fm, T[10], d2, madd(fm, T[9], d1, T[8] * d0)))
+    # M = T + T·Δ(ε) (Eq. 11)
+    M = pose_with_error(T, end_frame_error(U, actual_errors(rows(e_static, ks), dq, r, rows(mcols, 0))), fm)
     # E = tT⁻¹ · (T + ΔT)
     npts = pts.shape[0]
     # row 2 of E, which both gap kinds (and the pose) need
@@ -213,10 +202,11 @@ def _rotor(r, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, lim
 
 
 @njit(cache=True, fastmath=False, forceinline=True)
-def run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits,
+def scalar_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits,
                pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
                Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
-    """Rotors ``lo .. hi-1`` with work set ``c`` (one set per concurrently running loop)."""
+    """Rotors ``lo .. hi-1`` one at a time with work set ``c`` (one set per concurrently running
+    loop): the scalar kernel, the reference of the lane kernel :func:`.numba_lanes.run_range`."""
     Abc, xc, gc = Ab[c], x[c], g[c]
     has_I = False
     for mi in range(mode_kind.shape[0]):
@@ -232,9 +222,10 @@ def run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, i
 def _run_chunk(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits,
                pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
                Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
-    """:func:`run_range` on unmanaged views of the arrays, compiled once as a function of
-    its own that both kernels call: its inlined body has no reference-counting call left
-    (inlined into the ``prange`` body, it kept ~200 of them per rotor)."""
+    """The lane kernel :func:`.numba_lanes.run_range` on unmanaged views of the arrays, compiled
+    once as a function of its own that both kernels call: its inlined body has no
+    reference-counting call left (inlined into the ``prange`` body, it kept ~200 of them per
+    rotor)."""
     run_range(lo, hi, c, borrow(tT), borrow(dq), borrow(nominal), borrow(slots),
                borrow(lc), borrow(mcols), borrow(e_known), borrow(e_static), borrow(ikc),
                borrow(Rh), borrow(limits), borrow(pts), gap_kind, borrow(mode_kind),
@@ -267,3 +258,18 @@ def run_parallel(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, 
                    e_static, ikc, Rh, limits, pts, gap_kind, mode_kind, mode_iter, kappa, lam,
                    k_max, need_eps0, fm, Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose)
 
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def run_reference(tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
+                  gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
+                  Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose, chunk):
+    """:func:`run_serial` on the scalar kernel (:func:`scalar_range`): the reference against
+    which the lane kernel's outputs are compared as bytes (tests, benchmarks)."""
+    zero = np.int64(0)
+    scalar_range(zero, tT.shape[0], zero, borrow(tT), borrow(dq), borrow(nominal), borrow(slots),
+                 borrow(lc), borrow(mcols), borrow(e_known), borrow(e_static), borrow(ikc),
+                 borrow(Rh), borrow(limits), borrow(pts), gap_kind, borrow(mode_kind),
+                 borrow(mode_iter), kappa, lam, k_max, need_eps0, fm,
+                 borrow(Ab), borrow(x), borrow(g), borrow(out_max), borrow(out_std),
+                 borrow(out_ok), want_pose, borrow(out_pose))

@@ -22,23 +22,14 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from .lanes import fma
+
 __all__ = ["fma", "madd", "borrow", "IDENT", "ZERO6", "link_constants", "link", "mul",
-           "mul_row", "load", "inverse", "exp_se3", "vee", "rh_dot", "ik", "link_table", "rows", "joint_link",
-           "tails", "ad_inv", "end_frame_error", "actual_errors", "solve", "np_sum"]
+           "mul_row", "load", "inverse", "exp_se3", "exp_terms", "vee", "rh_dot", "ik", "link_table", "rows", "joint_link",
+           "tails", "ad_inv", "end_frame_error", "pose_with_error", "actual_errors", "solve", "np_sum"]
 
 
 # --------------------------------------------------------------------------- FMA
-
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """``round(a·b + c)`` with one rounding (``llvm.fma.f64``)."""
-    sig = nbt.float64(nbt.float64, nbt.float64, nbt.float64)
-
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return sig, codegen
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -166,6 +157,12 @@ def exp_se3(e0, e1, e2, w0, w1, w2, fm):
         th = math.sqrt(th2)
         s1 = math.sin(th) / th
         s2 = (1.0 - math.cos(th)) / (th * th)
+    return exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm)
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm):
+    """``H(e)`` from its coefficients ``s1 = sin θ/θ``, ``s2 = (1 − cos θ)/θ²``."""
     # K = skew(w) in the layout of kinematics.delta (zero diagonal)
     k01, k02, k10, k12, k20, k21 = -w2, w1, w2, -w0, -w1, w0
     # K @ K, the k-ordered chain without its zero terms
@@ -307,6 +304,25 @@ def end_frame_error(U, E):
     s = _add6(s, ad_inv(U[3], E[3]))
     s = _add6(s, ad_inv(U[4], E[4]))
     return _add6(s, ad_inv(U[5], E[5]))
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def pose_with_error(T, eps, fm):
+    """``M = T + T·Δ(ε)`` (Eq. 11) of the pose ``T`` and the end-frame error ``ε``; ``T·Δ`` as the
+    k-ordered product without its zero terms."""
+    d0, d1, d2, w0, w1, w2 = eps
+    return (T[0] + madd(fm, T[2], -w1, T[1] * w2),
+            T[1] + madd(fm, T[2], w0, T[0] * (-w2)),
+            T[2] + madd(fm, T[1], -w0, T[0] * w1),
+            T[3] + madd(fm, T[2], d2, madd(fm, T[1], d1, T[0] * d0)),
+            T[4] + madd(fm, T[6], -w1, T[5] * w2),
+            T[5] + madd(fm, T[6], w0, T[4] * (-w2)),
+            T[6] + madd(fm, T[5], -w0, T[4] * w1),
+            T[7] + madd(fm, T[6], d2, madd(fm, T[5], d1, T[4] * d0)),
+            T[8] + madd(fm, T[10], -w1, T[9] * w2),
+            T[9] + madd(fm, T[10], w0, T[8] * (-w2)),
+            T[10] + madd(fm, T[9], -w0, T[8] * w1),
+            T[11] + madd(fm, T[10], d2, madd(fm, T[9], d1, T[8] * d0)))
 
 
 @njit(cache=True, fastmath=False, forceinline=True)

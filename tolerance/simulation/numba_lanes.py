@@ -1,0 +1,324 @@
+"""The docking kernel on SIMD lanes: four rotors at once, every bit the scalar kernel's
+(methods §6.5, "Four rotors in SIMD lanes").
+
+:func:`run_range` takes the arguments of :func:`.numba_engine.run_range` and writes the same
+outputs, byte for byte. It runs the rotors ``lo .. hi-1`` four at a time: each value of
+the scalar kernel becomes a :data:`~.lanes.lanes` vector holding it for four rotors, and each
+operation one vector instruction that performs, in every lane, the scalar operation in the
+scalar order (:mod:`.lanes`). The helpers of :mod:`.numba_kernels` that have no
+data-dependent branch run on lanes unchanged (numba compiles them once per type); values
+the same for every rotor (the link constants, the measuring points, ``R_home``) stay
+scalars and are broadcast where they meet lanes. What differs from the scalar kernel:
+
+* **Branches that depend on a rotor's values are selects.** The IK clamp of ``sin α``
+  (:func:`~.lanes.clamp_unit`), the small-angle branch of ``H(e)`` (both paths are computed,
+  each lane takes its own; the discarded path may divide by zero, unchecked), the running
+  maximum of the gaps (:func:`~.lanes.keep_greater`).
+* **Per lane, in scalar code:** the libm calls (``cos``, ``sin``, ``asin``, ``atan2``),
+  method I's Gaussian elimination (its pivot search, row swaps and zero skip are the scalar
+  :func:`~.numba_kernels.solve`'s, run once per lane), the joint-limit test and the writes
+  of the outputs.
+* **The last group** of a range with fewer than four rotors is padded with copies of its
+  last rotor; the padded lanes are computed and never written.
+
+Work arrays: ``x`` holds ``4·6`` values and ``g`` ``4·n`` (lane-major per point); the scalar
+kernel uses the first ``6`` and ``n`` of the same arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .lanes import (
+    WIDTH,
+    clamp_unit,
+    keep_greater,
+    lane,
+    load_row,
+    pack,
+    select_lt,
+    splat,
+    vload,
+    vstore,
+)
+from .numba_kernels import (
+    ad_inv,
+    end_frame_error,
+    exp_terms,
+    inverse,
+    link,
+    link_table,
+    mul,
+    mul_row,
+    pose_with_error,
+    rh_dot,
+    rows,
+    solve,
+    vee,
+)
+
+__all__ = ["run_range"]
+
+_J = dict(cache=True, fastmath=False, forceinline=True)
+
+
+# --------------------------------------------------------------------------- loads
+
+
+@njit(**_J)
+def _load(A, rr):
+    """Rows 0..2 of the 4×4 matrices ``A[rr[l]]`` as a transform of lanes."""
+    return (load_row(A, rr, 0), load_row(A, rr, 1), load_row(A, rr, 2), load_row(A, rr, 3),
+            load_row(A, rr, 4), load_row(A, rr, 5), load_row(A, rr, 6), load_row(A, rr, 7),
+            load_row(A, rr, 8), load_row(A, rr, 9), load_row(A, rr, 10), load_row(A, rr, 11))
+
+
+@njit(**_J)
+def _row6(A, rr, o):
+    return (load_row(A, rr, o), load_row(A, rr, o + 1), load_row(A, rr, o + 2),
+            load_row(A, rr, o + 3), load_row(A, rr, o + 4), load_row(A, rr, o + 5))
+
+
+@njit(**_J)
+def _rows(A, rr):
+    """``A[rr[l]]`` (A: (·, 6, 6)) as 6 rows of 6 lanes."""
+    return (_row6(A, rr, 0), _row6(A, rr, 6), _row6(A, rr, 12), _row6(A, rr, 18), _row6(A, rr, 24),
+            _row6(A, rr, 30))
+
+
+@njit(**_J)
+def _mod4(rr, k):
+    return (rr[0] % k, rr[1] % k, rr[2] % k, rr[3] % k)
+
+
+# --------------------------------------------------------------------------- helpers with branches
+
+
+@njit(**_J)
+def _ik(T, ikc, Rh, fm):
+    """:func:`~.numba_kernels.ik` on lanes (its clamp as a select)."""
+    a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
+        ikc[0], ikc[1], ikc[2], ikc[3], ikc[4], ikc[5], ikc[6], ikc[7], ikc[8]
+    )
+    s = clamp_unit(-rh_dot(T[4], T[5], T[6], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm))
+    alpha = math.asin(s)
+    gamma = math.atan2(rh_dot(T[4], T[5], T[6], Rh[0, 0], Rh[0, 1], Rh[0, 2], fm),
+                       rh_dot(T[4], T[5], T[6], Rh[1, 0], Rh[1, 1], Rh[1, 2], fm))
+    beta = math.atan2(rh_dot(T[0], T[1], T[2], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm),
+                      rh_dot(T[8], T[9], T[10], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm))
+    cb, sb = math.cos(beta), math.sin(beta)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    reach = a4 + d6 * ca
+    h = a3 + d5
+    dd2 = T[3] - cb * h - sb * reach
+    dd4 = T[7] - a1 + d6 * sa
+    dd1 = T[11] - a2 + sb * h - cb * reach
+    return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma)
+
+
+@njit(**_J)
+def _exp_se3(e0, e1, e2, w0, w1, w2, fm):
+    """:func:`~.numba_kernels.exp_se3` on lanes: both of its branches, each lane taking its own."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = math.sqrt(th2)
+    s1 = select_lt(th2, 1e-16, 1.0 - th2 / 6.0, math.sin(th) / th)
+    s2 = select_lt(th2, 1e-16, 0.5 - th2 / 24.0, (1.0 - math.cos(th)) / (th * th))
+    return exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm)
+
+
+@njit(**_J)
+def _joint_link(qi, L):
+    """:func:`~.numba_kernels.joint_link` on lanes (the link's kind is the same in every lane)."""
+    if L[0] == 0:
+        th = L[1] + qi
+        ct, st, d = math.cos(th), math.sin(th), splat(L[2])
+    else:
+        ct, st, d = splat(L[4]), splat(L[5]), L[2] + qi
+    return link(ct, st, d, L[3], L[6], L[7], L[8], L[9])
+
+
+@njit(**_J)
+def _tails(q, links, fm):
+    """:func:`~.numba_kernels.tails` on lanes."""
+    eye = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    U4 = mul(_joint_link(q[5], links[5]), eye, fm)
+    U3 = mul(_joint_link(q[4], links[4]), U4, fm)
+    U2 = mul(_joint_link(q[3], links[3]), U3, fm)
+    U1 = mul(_joint_link(q[2], links[2]), U2, fm)
+    U0 = mul(_joint_link(q[1], links[1]), U1, fm)
+    T = mul(_joint_link(q[0], links[0]), U0, fm)
+    return (U0, U1, U2, U3, U4, eye), T
+
+
+@njit(**_J)
+def _sum(g, n):
+    """:func:`~.numba_kernels.np_sum` of the lanes ``g[0..n-1]`` (NumPy's pairwise order)."""
+    if n < 8:
+        s = splat(0.0)
+        for j in range(n):
+            s = s + vload(g, j)
+        return s
+    r0, r1, r2, r3 = vload(g, 0), vload(g, 1), vload(g, 2), vload(g, 3)
+    r4, r5, r6, r7 = vload(g, 4), vload(g, 5), vload(g, 6), vload(g, 7)
+    i = 8
+    while i < n - (n % 8):
+        r0 = r0 + vload(g, i)
+        r1 = r1 + vload(g, i + 1)
+        r2 = r2 + vload(g, i + 2)
+        r3 = r3 + vload(g, i + 3)
+        r4 = r4 + vload(g, i + 4)
+        r5 = r5 + vload(g, i + 5)
+        r6 = r6 + vload(g, i + 6)
+        r7 = r7 + vload(g, i + 7)
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s = s + vload(g, i)
+        i += 1
+    return s
+
+
+@njit(**_J)
+def _axpy6(e, f, m):
+    return (e[0] + f * m[0], e[1] + f * m[1], e[2] + f * m[2], e[3] + f * m[3], e[4] + f * m[4], e[5] + f * m[5])
+
+
+# --------------------------------------------------------------------------- one group of rotors
+
+
+@njit(**_J)
+def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
+             want_pose, out_pose, mi, r, nl, fm):
+    """:func:`.numba_engine._execute` for the lanes' rotors ``r .. r+nl-1``."""
+    E = (_axpy6(ES[0], DQ[0], MC[0]), _axpy6(ES[1], DQ[1], MC[1]), _axpy6(ES[2], DQ[2], MC[2]),
+         _axpy6(ES[3], DQ[3], MC[3]), _axpy6(ES[4], DQ[4], MC[4]), _axpy6(ES[5], DQ[5], MC[5]))
+    M = pose_with_error(T, end_frame_error(U, E), fm)
+    npts = pts.shape[0]
+    e20, e21, e22, e23 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
+    if gap_kind == 0:
+        for j in range(npts):
+            vstore(g, j, abs(e20 * pts[j, 0] + e21 * pts[j, 1] + e23))
+    else:
+        e00, e01, e02, e03 = mul_row(Ti[0], Ti[1], Ti[2], Ti[3], M, fm)
+        e10, e11, e12, e13 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
+        for j in range(npts):
+            px, py, pz = pts[j, 0], pts[j, 1], pts[j, 2]
+            v0 = ((e00 * px + e02 * pz) + (e01 * py + e03)) - px
+            v1 = ((e10 * px + e12 * pz) + (e11 * py + e13)) - py
+            v2 = ((e20 * px + e22 * pz) + (e21 * py + e23)) - pz
+            vstore(g, j, math.sqrt(((0.0 + v0 * v0) + v1 * v1) + v2 * v2))
+    if want_pose:
+        me20 = -e20
+        for k in range(nl):
+            out_pose[mi, r + k, 0] = lane(e23, k)
+            out_pose[mi, r + k, 1] = lane(e21, k)
+            out_pose[mi, r + k, 2] = lane(me20, k)
+    mx = vload(g, 0)
+    for j in range(1, npts):
+        mx = keep_greater(mx, vload(g, j))
+    mean = _sum(g, npts) / float(npts)
+    for j in range(npts):
+        v = vload(g, j) - mean
+        vstore(g, j, v * v)
+    if npts == 1:
+        raise ZeroDivisionError("division by zero")
+    sd = math.sqrt(_sum(g, npts) / float(npts - 1))
+    for k in range(nl):
+        out_max[mi, r + k] = lane(mx, k)
+        out_std[mi, r + k] = lane(sd, k)
+        ok = True
+        for i in range(6):
+            qi = lane(q[i], k)
+            if not (qi >= limits[i, 0] and qi <= limits[i, 1]):
+                ok = False
+        out_ok[mi, r + k] = ok
+
+
+@njit(**_J)
+def _solve_lanes(J, eps0, Ab, x):
+    """Method I's system ``[J | ε_s]`` solved lane by lane with the scalar :func:`solve`;
+    the solution as 6 lanes (``x`` holds lane ``l``'s at ``x[6l .. 6l+5]``)."""
+    for k in range(WIDTH):
+        for i in range(6):
+            Ab[i, 0] = lane(J[0][i], k)
+            Ab[i, 1] = lane(J[1][i], k)
+            Ab[i, 2] = lane(J[2][i], k)
+            Ab[i, 3] = lane(J[3][i], k)
+            Ab[i, 4] = lane(J[4][i], k)
+            Ab[i, 5] = lane(J[5][i], k)
+            Ab[i, 6] = lane(eps0[i], k)
+        solve(Ab, x[6 * k:6 * k + 6])
+    return (pack(x[0], x[6], x[12], x[18]), pack(x[1], x[7], x[13], x[19]),
+            pack(x[2], x[8], x[14], x[20]), pack(x[3], x[9], x[15], x[21]),
+            pack(x[4], x[10], x[16], x[22]), pack(x[5], x[11], x[17], x[23]))
+
+
+@njit(**_J)
+def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits, pts,
+           gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, has_I, fm,
+           Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
+    """:func:`.numba_engine._rotor` for the rotors ``r .. r+nl-1`` (``nl`` ≤ 4; the rest of the
+    lanes copy rotor ``r+nl-1``)."""
+    last = r + nl - 1
+    rr = (r, min(r + 1, last), min(r + 2, last), min(r + 3, last))
+    Ek = _rows(e_known, _mod4(rr, e_known.shape[0]))
+    ES = _rows(e_static, _mod4(rr, e_static.shape[0]))
+    DQ = _row6(dq, rr, 0)
+    MC = rows(mcols, 0)
+    tTr = _load(tT, rr)
+    Ti = inverse(tTr)
+    links = link_table(nominal, slots, lc)
+    n_modes = mode_kind.shape[0]
+    # stage 0: the uncompensated command
+    q0 = _ik(tTr, ikc, Rh, fm)
+    U0, T0 = _tails(q0, links, fm)
+    eps0 = end_frame_error(U0, Ek)  # ε_s at q0 (Eq. 12); unused when no mode compensates
+    for mi in range(n_modes):
+        if mode_kind[mi] == 0:
+            _execute(q0, U0, T0, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
+                     want_pose, out_pose, mi, r, nl, fm)
+    # stage 1: method I (Eq. 13)
+    if has_I:
+        J = (ad_inv(U0[0], MC[0]), ad_inv(U0[1], MC[1]), ad_inv(U0[2], MC[2]),
+             ad_inv(U0[3], MC[3]), ad_inv(U0[4], MC[4]), ad_inv(U0[5], MC[5]))
+        xs = _solve_lanes(J, eps0, Ab, x)
+        q = (q0[0] - kappa * xs[0], q0[1] - kappa * xs[1], q0[2] - kappa * xs[2],
+             q0[3] - kappa * xs[3], q0[4] - kappa * xs[4], q0[5] - kappa * xs[5])
+        U, T = _tails(q, links, fm)
+        for mi in range(n_modes):
+            if mode_kind[mi] == 1:
+                _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
+                         want_pose, out_pose, mi, r, nl, fm)
+    # stages 2..: method II's chain (Eqs. 14-15), one serving every II-K
+    ml = -lam
+    Tin, Tc, eps = tTr, T0, eps0
+    for st in range(2, 2 + k_max):
+        rv = vee(mul(mul(Ti, Tc, fm), _exp_se3(eps[0], eps[1], eps[2], eps[3], eps[4], eps[5], fm), fm))
+        Tin = mul(Tin, _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5], fm), fm)
+        q = _ik(Tin, ikc, Rh, fm)
+        U, T = _tails(q, links, fm)
+        Tc = T
+        if st - 1 < k_max:
+            eps = end_frame_error(U, Ek)
+        for mi in range(n_modes):
+            if mode_kind[mi] == 2 and mode_iter[mi] == st - 1:
+                _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
+                         want_pose, out_pose, mi, r, nl, fm)
+
+
+@njit(**_J)
+def run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh, limits,
+              pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
+              Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
+    """Rotors ``lo .. hi-1`` with work set ``c``, four at a time (as :func:`.numba_engine.run_range`)."""
+    Abc, xc, gc = Ab[c], x[c], g[c]
+    has_I = False
+    for mi in range(mode_kind.shape[0]):
+        if mode_kind[mi] == 1:
+            has_I = True
+    for r in range(lo, hi, WIDTH):
+        _group(r, min(WIDTH, hi - r), tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
+               limits, pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, has_I, fm,
+               Abc, xc, gc, out_max, out_std, out_ok, want_pose, out_pose)
