@@ -129,6 +129,52 @@ _PHASES = {
 }
 
 
+def numba_engine_reference_warmup(study):
+    """Compile (or load) the scalar reference kernel before it is timed."""
+    from tolerance.simulation import numba_engine
+    from tolerance.simulation.compiled import kernel_args
+    from tolerance.simulation.numba_kernels import link_constants
+
+    tT, dq = refmod.reference_inputs(study.rig, study.scenario, study.seed, 8)
+    a = kernel_args(study.rig, study.scenario, study.modes, study.compensation, study.options, tT, dq,
+                    link_constants=link_constants)
+    numba_engine.run_reference(*a.named(a.work(1)).values(), a.N)
+
+
+def lanes_vs_scalar(study, inputs, repeats):
+    """The serial lane kernel (``numba_engine.run_serial``) against the scalar reference kernel
+    (``run_reference``) on the same arguments (five modes, every chunk), alternating ``repeats``
+    rounds: µs per rotor, the paired ratio, and whether their outputs are the same bytes."""
+    from tolerance.simulation import numba_engine
+    from tolerance.simulation.compiled import kernel_args
+    from tolerance.simulation.numba_kernels import link_constants
+
+    rig, sc = study.rig, study.scenario
+    args = [kernel_args(rig, sc, study.modes, study.compensation, study.options, a, b,
+                        link_constants=link_constants) for a, b in inputs]
+    N = sum(a.N for a in args)
+
+    def once(fn):
+        t0 = time.perf_counter()
+        for a in args:
+            fn(*a.named(a.work(1)).values(), a.N)
+        dt_ = time.perf_counter() - t0
+        return dt_, [{k: a.outputs[k].copy() for k in ("out_max", "out_std", "out_ok")} for a in args]
+
+    scalar, lanes, ratio = [], [], []
+    for _ in range(repeats):
+        ts, ref = once(numba_engine.run_reference)
+        tl, got = once(numba_engine.run_serial)
+        scalar.append(ts)
+        lanes.append(tl)
+        ratio.append(ts / tl)
+    same = all(x[k].tobytes() == y[k].tobytes() for x, y in zip(ref, got, strict=True) for k in x)
+    return {"scalar_us": {"best": us(min(scalar), N), "median": us(st.median(scalar), N)},
+            "lanes_us": {"best": us(min(lanes), N), "median": us(st.median(lanes), N)},
+            "paired_ratio": {"median": st.median(ratio), "best_over_best": min(scalar) / min(lanes)},
+            "identical_bytes": same}
+
+
 def profile_breakdown(pr):
     """Cumulative seconds of the main phases of a profiled run_study call."""
     stats = pstats.Stats(pr).stats
@@ -355,6 +401,8 @@ def run(args):
     finally:
         numba.set_num_threads(prev)
     R["kernel_us"]["numba_parallel"] = R["kernel_us"]["numba_parallel_threads"][str(n_max)]
+    numba_engine_reference_warmup(study)
+    R["lanes_vs_scalar"] = lanes_vs_scalar(study, inputs, K)
     R["monte_carlo_us"]["numba_threads1"] = {}
     for key, modes in mode_sets.items():
         best, med, _ = timed(lambda m=modes: monte_carlo(
@@ -461,6 +509,14 @@ def report(R, study):
     print(f"  {'':{w}s}  {'II-1 alone':>11s}  {'five modes':>11s}")
     for label, a, b in rows:
         print(f"  {label:{w}s}  {a:11.2f}  {b:11.2f}")
+    lv = R["lanes_vs_scalar"]
+    floor = R["rng_floor_us"]["best"]
+    print(f"\n(b') serial kernels, five modes, alternating: scalar reference {lv['scalar_us']['best']:.2f} µs "
+          f"(median {lv['scalar_us']['median']:.2f}), lanes {lv['lanes_us']['best']:.2f} µs "
+          f"(median {lv['lanes_us']['median']:.2f}); paired ratio {lv['paired_ratio']['median']:.2f}×; "
+          f"outputs identical as bytes: {'yes' if lv['identical_bytes'] else 'NO'}")
+    print(f"     per core against the random-number floor ({floor:.2f} µs): scalar "
+          f"{lv['scalar_us']['best'] / floor:.1f}×, lanes {lv['lanes_us']['best'] / floor:.1f}×")
 
     print("\n(d) speed-up over the per-rotor references (goal ≥ 300×)")
     print(f"  {'':{w}s}  {'vs A: II-1':>11s}  {'vs A: five':>11s}  {'vs B: II-1':>11s}  {'vs B: five':>11s}")

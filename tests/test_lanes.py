@@ -14,7 +14,15 @@ from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
 from tolerance.simulation import compiled, numba_engine  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
-from tolerance.simulation.lanes import clamp_unit, fma, keep_greater, lane, pack, select_lt  # noqa: E402
+from tolerance.simulation.lanes import (  # noqa: E402
+    clamp_unit,
+    fma,
+    keep_greater,
+    lane,
+    pack,
+    plus_zero_where_zero,
+    select_lt,
+)
 from tolerance.simulation.numba_kernels import link_constants  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
 
@@ -121,7 +129,7 @@ def _lane_ops(a, b, c, out):
             pack(c[i], c[i + 1], c[i + 2], c[i + 3])
         res = (x + y, x - y, x * y, x / y, -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x),
                math.cos(x), math.sin(x), math.asin(x), math.atan2(x, y), clamp_unit(x), keep_greater(x, y),
-               select_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3)
+               select_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3, plus_zero_where_zero(x, math.sin(x)))
         for k in range(len(res)):
             for j in range(4):
                 out[k, i + j] = lane(res[k], j)
@@ -144,7 +152,8 @@ def _scalar_ops(a, b, c, out):
                -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x) if x >= 0.0 or x != x else np.nan,
                math.cos(x) if abs(x) < np.inf else np.nan, math.sin(x) if abs(x) < np.inf else np.nan,
                math.asin(x) if abs(x) <= 1.0 or x != x else np.nan, math.atan2(x, y), s, m,
-               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3)
+               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3,
+               math.sin(0.0 + x) if abs(x) < np.inf else np.nan)
         for k in range(len(res)):
             out[k, i] = res[k]
 
@@ -158,7 +167,7 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     c = np.tile(SPECIAL, n * n)
     pad = (-a.size) % 4
     a, b, c = (np.r_[v, np.zeros(pad)] for v in (a, b, c))
-    got, ref = np.empty((18, a.size)), np.empty((18, a.size))
+    got, ref = np.empty((19, a.size)), np.empty((19, a.size))
     with np.errstate(all="ignore"):
         _lane_ops(a, b, c, got)
         _scalar_ops(a, b, c, ref)

@@ -1,7 +1,7 @@
 """The compiled docking engine's front, free of numba: the kernel's arguments and the choice of loader.
 
 :func:`simulate_dockings_numba` sets up the
-arguments of the rotor-range kernel ``numba_engine.run_range`` once (:func:`kernel_args`)
+arguments of the rotor-range kernel ``numba_lanes.run_range`` (the lane kernel) once (:func:`kernel_args`)
 and hands them to one of two loaders of the same kernel:
 
 * ``"aot"``: the kernel compiled ahead of time into an object file

@@ -32,6 +32,10 @@ bit-identical results to the serial loop whatever the number of threads.
 
 Speed
 -----
+* The kernel that runs is the lane kernel (:mod:`.numba_lanes`): four rotors at once in SIMD
+  lanes, every output byte-identical to this module's scalar kernel (:func:`scalar_range`, the
+  reference it is tested against; :func:`run_reference` runs it). The notes below are the
+  scalar kernel's; the lane kernel shares its helpers and its structure.
 * Transforms and 6-vectors are tuples (:mod:`.numba_kernels`), not 4×4 or 6-element
   scratch arrays: numba keeps them in registers or on its own stack, where stores to
   scratch arrays it could not prove free of aliasing forced a reload after every store.

@@ -11,6 +11,10 @@ twist or a link error: 6 entries), for a chain of 6 links; they are inlined by L
 
 Numba's cache of a kernel is invalidated by a change of the kernel's own source file
 only: after editing this file alone, clear ``__pycache__`` (or touch ``numba_engine.py``).
+
+The helpers without a data-dependent branch also serve the lane kernel (:mod:`.numba_lanes`):
+their operators and :func:`fma` are overloaded for :data:`.lanes.lanes`, so numba compiles them
+once per argument type.
 """
 
 from __future__ import annotations
