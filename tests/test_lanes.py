@@ -20,7 +20,6 @@ from tolerance.simulation.lanes import (  # noqa: E402
     keep_greater,
     lane,
     pack,
-    plus_zero_where_zero,
     select_lt,
 )
 from tolerance.simulation.numba_kernels import link_constants  # noqa: E402
@@ -129,7 +128,7 @@ def _lane_ops(a, b, c, out):
             pack(c[i], c[i + 1], c[i + 2], c[i + 3])
         res = (x + y, x - y, x * y, x / y, -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x),
                math.cos(x), math.sin(x), math.asin(x), math.atan2(x, y), clamp_unit(x), keep_greater(x, y),
-               select_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3, plus_zero_where_zero(x, math.sin(x)))
+               select_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3)
         for k in range(len(res)):
             for j in range(4):
                 out[k, i + j] = lane(res[k], j)
@@ -152,22 +151,22 @@ def _scalar_ops(a, b, c, out):
                -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x) if x >= 0.0 or x != x else np.nan,
                math.cos(x) if abs(x) < np.inf else np.nan, math.sin(x) if abs(x) < np.inf else np.nan,
                math.asin(x) if abs(x) <= 1.0 or x != x else np.nan, math.atan2(x, y), s, m,
-               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3,
-               math.sin(0.0 + x) if abs(x) < np.inf else np.nan)
+               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3)
         for k in range(len(res)):
             out[k, i] = res[k]
 
 
 def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     """±0, ±1 and their neighbours, subnormals, ±inf and NaN, in every pairing the three operands
-    take; NaN compared as NaN (its payload is not part of any result), every other value as bytes."""
+    take; NaN compared as NaN (which NaN, its sign and payload, is not promised), every other value
+    as bytes."""
     n = SPECIAL.size
     a = np.repeat(SPECIAL, n * n)
     b = np.tile(np.repeat(SPECIAL, n), n)
     c = np.tile(SPECIAL, n * n)
     pad = (-a.size) % 4
     a, b, c = (np.r_[v, np.zeros(pad)] for v in (a, b, c))
-    got, ref = np.empty((19, a.size)), np.empty((19, a.size))
+    got, ref = np.empty((18, a.size)), np.empty((18, a.size))
     with np.errstate(all="ignore"):
         _lane_ops(a, b, c, got)
         _scalar_ops(a, b, c, ref)
@@ -175,3 +174,61 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     np.testing.assert_array_equal(np.isnan(got), nan)
     assert got[~nan].tobytes() == ref[~nan].tobytes()
     assert np.signbit(got[4][a == 0.0]).tolist() == (~np.signbit(a[a == 0.0])).tolist()  # -(±0) = ∓0
+
+
+def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, scenario):
+    """A method II mode of zero iterations built directly (parse_mode refuses "II-0"); work arrays
+    without room for four rotors; fewer than two measuring points (the σ divides by n − 1)."""
+    from tolerance.model.compensation import Mode
+
+    tT, dq = _inputs(rig, scenario, 9)
+    with pytest.raises(ValueError, match="K ≥ 1"):
+        compiled.kernel_args(rig, scenario, [Mode("II-0", "II", 0)], Compensation(), ModelOptions(), tT, dq,
+                             link_constants=link_constants)
+    a = compiled.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
+                             link_constants=link_constants)
+    work = a.work(1)
+    work["g"] = np.empty((1, scenario.circle.points().shape[0]))  # the scalar kernel's size
+    with pytest.raises(ValueError, match="four rotors"):
+        numba_engine.run_serial(*a.named(work).values(), a.N)
+    a.inputs["pts"] = np.ascontiguousarray(a.inputs["pts"][:1])
+    for fn in (numba_engine.run_reference, numba_engine.run_serial):
+        with pytest.raises(ZeroDivisionError, match="division by zero"):
+            fn(*a.named(a.work(1)).values(), a.N)
+
+
+def test_numba_cache_of_the_kernel_is_dropped_when_any_of_its_sources_changes(tmp_path):
+    """Numba keys a function's cache on its own file; the kernel inlines four files' code, so
+    a changed helper file alone must drop the kernels' cache files (and only theirs)."""
+    from tolerance.simulation import kernel_cache
+
+    src, cache = tmp_path / "pkg", tmp_path / "pkg" / "__pycache__"
+    src.mkdir()
+    for name in kernel_cache.SOURCES:
+        (src / name).write_text(f"# {name}\n")
+    assert not kernel_cache.drop_stale(cache, src)  # no cache yet: the stamp is written
+    assert (cache / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest(src)
+    kernel = [cache / "numba_engine.run_serial-241.py311.nbi", cache / "numba_engine.run_serial-241.py311.1.nbc",
+              cache / "numba_lanes.run_range-316.py311.nbi", cache / "lanes.x-1.py311.nbi"]
+    other = [cache / "allocation.f-3.py311.nbi", cache / "numba_engine.cpython-311.pyc"]
+    for f in kernel + other:
+        f.write_bytes(b"x")
+    assert not kernel_cache.drop_stale(cache, src)  # the same sources: the cache stays
+    assert all(f.exists() for f in kernel + other)
+    (src / "numba_lanes.py").write_text("# changed\n")
+    assert kernel_cache.drop_stale(cache, src)
+    assert not any(f.exists() for f in kernel) and all(f.exists() for f in other)
+    assert not kernel_cache.drop_stale(cache, src)  # stamped again
+
+
+def test_the_package_kernel_cache_carries_the_stamp_of_its_sources():
+    """Importing the kernel's helpers leaves numba's cache folder of the kernel stamped with the
+    current sources (so that a stale kernel is never loaded)."""
+    from tolerance.simulation import kernel_cache, numba_kernels
+
+    folder = getattr(getattr(numba_kernels.link_constants, "_cache", None), "_cache_path", None)
+    if folder is None:
+        pytest.skip("numba JIT disabled")
+    from pathlib import Path
+
+    assert (Path(folder) / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest()

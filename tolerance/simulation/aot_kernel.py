@@ -88,6 +88,10 @@ def key() -> dict:
         "cpu_features": features,
         "numba_cpu_env": [os.environ.get("NUMBA_CPU_NAME"), os.environ.get("NUMBA_CPU_FEATURES"),
                           os.environ.get("NUMBA_ENABLE_AVX")],
+        # numba's vectorisers and vector libm: SLP with SVML could merge the kernels' per-lane libm
+        # calls into a vector call, which gives other bits (off by default)
+        "numba_codegen_env": [os.environ.get(v) for v in ("NUMBA_SLP_VECTORIZE", "NUMBA_LOOP_VECTORIZE",
+                                                          "NUMBA_DISABLE_INTEL_SVML", "NUMBA_OPT")],
     }
 
 

@@ -156,6 +156,9 @@ def kernel_args(rig: Rig, scenario, modes, comp: Compensation, options, tT, dq, 
     if n != 6:  # implied by the closed form; the kernel's chain is unrolled over 6 links
         raise NotImplementedError(f"the numba engine needs a 6-link chain; got {n} links")
     modes = [parse_mode(m) if isinstance(m, str) else m for m in modes]
+    for m in modes:  # parse_mode's rule, for a Mode built directly: the kernel has no II-0 stage
+        if m.method == "II" and m.iterations < 1:
+            raise ValueError(f"method II needs K ≥ 1 iterations; got {m.iterations} ({m.name!r})")
     tT = np.ascontiguousarray(tT, dtype=np.float64)
     dq = np.ascontiguousarray(dq, dtype=np.float64)
     if tT.ndim != 3 or tT.shape[1:] != (4, 4):

@@ -117,10 +117,16 @@ def compile_pending(here=None) -> bool:
     if os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("NUMBA_DISABLE_JIT"):
         return False  # a cache elsewhere, or no compiling at all: nothing to say
     if here is None:
-        from . import aot_kernel
+        from . import aot_kernel, kernel_cache
 
         if aot_kernel.load() is not None:
             return False  # the ahead-of-time kernel runs: nothing is compiled
+        pkg = Path(__file__).resolve().parent
+        try:  # a cache built from other sources is dropped on first use (kernel_cache.drop_stale)
+            if (pkg / "__pycache__" / kernel_cache.STAMP).read_text().strip() != kernel_cache.sources_digest(pkg):
+                return True
+        except OSError:
+            return True
     here = Path(__file__).resolve().parent if here is None else Path(here)
     source = (here / "numba_engine.py").stat().st_mtime
     # an index written after the engine's source last changed (an older one is stale: numba

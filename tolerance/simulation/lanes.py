@@ -26,7 +26,7 @@ from numba.extending import intrinsic, models, overload, register_model
 from numba.np.arrayobj import make_array
 
 __all__ = ["WIDTH", "Lanes", "lanes", "fma", "pack", "lane", "splat", "load_row", "vstore", "vload",
-           "keep_greater", "select_lt", "clamp_unit", "plus_zero_where_zero"]
+           "keep_greater", "select_lt", "clamp_unit"]
 
 #: Rotors per lane vector (AVX2 ``ymm``: four doubles; eight, ``zmm``, measured slower).
 WIDTH = 4
@@ -256,20 +256,6 @@ def select_lt(typingctx, a, lim, x, y):
         return builder.select(builder.fcmp_ordered("<", av, lv), args[2], args[3])
 
     return lanes(a, lim, x, y), codegen
-
-
-@intrinsic
-def plus_zero_where_zero(typingctx, q, s):
-    """``s``, with +0.0 in the lanes where ``q`` is ±0: ``sin(0.0 + q)`` from ``s = sin(q)``
-    (``0.0 + q`` is ``q`` except that −0.0 becomes +0.0; the cosine is the same either way)."""
-    if not (isinstance(q, Lanes) and isinstance(s, Lanes)):
-        return None
-
-    def codegen(context, builder, sig, args):
-        zero = _as_vec(context, builder, nbt.float64, ir.Constant(_D, 0.0))
-        return builder.select(builder.fcmp_ordered("==", args[0], zero), zero, args[1])
-
-    return lanes(q, s), codegen
 
 
 @intrinsic

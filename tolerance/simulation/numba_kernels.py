@@ -10,7 +10,8 @@ twist or a link error: 6 entries), for a chain of 6 links; they are inlined by L
 (``forceinline=True``) into the one kernel function.
 
 Numba's cache of a kernel is invalidated by a change of the kernel's own source file
-only: after editing this file alone, clear ``__pycache__`` (or touch ``numba_engine.py``).
+only; the kernel inlines this file's helpers, so at import a numba cache of the kernel
+built from other sources is removed (:func:`.kernel_cache.drop_stale`).
 
 The helpers without a data-dependent branch also serve the lane kernel (:mod:`.numba_lanes`):
 their operators and :func:`fma` are overloaded for :data:`.lanes.lanes`, so numba compiles them
@@ -26,6 +27,7 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
+from . import kernel_cache
 from .lanes import fma
 
 __all__ = ["fma", "madd", "borrow", "IDENT", "ZERO6", "link_constants", "link", "mul",
@@ -398,3 +400,14 @@ def np_sum(g, n):
         s += g[i]
         i += 1
     return s
+
+
+def _drop_stale_cache() -> None:
+    """Remove numba's cache of the kernels if it was built from other sources (before any
+    dispatcher of the kernel loads it; :mod:`.kernel_cache`)."""
+    path = getattr(getattr(link_constants, "_cache", None), "_cache_path", None)  # None without JIT
+    if path:
+        kernel_cache.drop_stale(path)
+
+
+_drop_stale_cache()

@@ -24,8 +24,8 @@ scalars and are broadcast where they meet lanes. What differs from the scalar ke
 Work arrays: ``x`` holds ``4·6`` values and ``g`` ``4·n`` (lane-major per point); the scalar
 kernel uses the first ``6`` and ``n`` of the same arrays.
 
-Numba's cache of the kernels (``numba_engine.run_serial`` …) is invalidated by a change of
-``numba_engine.py`` only: after editing this file or :mod:`.lanes` alone, touch ``numba_engine.py``.
+Numba's cache of the kernel is dropped when this file or any other of its sources changes
+(:mod:`.kernel_cache`).
 """
 
 from __future__ import annotations
@@ -41,7 +41,6 @@ from .lanes import (
     lane,
     load_row,
     pack,
-    plus_zero_where_zero,
     select_lt,
     splat,
     vload,
@@ -102,8 +101,7 @@ def _mod4(rr, k):
 
 @njit(**_J)
 def _ik(T, ikc, Rh, fm):
-    """:func:`~.numba_kernels.ik` on lanes (its clamp as a select): ``q`` and the cosines and sines
-    of ``q[2] = β`` and ``q[4] = α`` that it computes, ``(cos β, sin β, cos α, sin α)``."""
+    """:func:`~.numba_kernels.ik` on lanes (its clamp as a select)."""
     a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
         ikc[0], ikc[1], ikc[2], ikc[3], ikc[4], ikc[5], ikc[6], ikc[7], ikc[8]
     )
@@ -120,7 +118,7 @@ def _ik(T, ikc, Rh, fm):
     dd2 = T[3] - cb * h - sb * reach
     dd4 = T[7] - a1 + d6 * sa
     dd1 = T[11] - a2 + sb * h - cb * reach
-    return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma), (cb, sb, ca, sa)
+    return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma)
 
 
 @njit(**_J)
@@ -145,16 +143,6 @@ def _joint_link(qi, L):
 
 
 @njit(**_J)
-def _joint_link_known(qi, L, c, s):
-    """:func:`_joint_link` with ``c, s = cos qi, sin qi`` already computed: a revolute link whose
-    nominal θ is zero has ``θ = 0.0 + qi``, whose cosine is ``c`` and whose sine is ``s`` (+0.0 where
-    ``qi`` is −0.0); the same bits without the two libm calls."""
-    if L[0] == 0 and L[1] == 0.0:
-        return link(c, plus_zero_where_zero(qi, s), splat(L[2]), L[3], L[6], L[7], L[8], L[9])
-    return _joint_link(qi, L)
-
-
-@njit(**_J)
 def _tails(q, links, fm):
     """:func:`~.numba_kernels.tails` on lanes."""
     eye = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
@@ -162,20 +150,6 @@ def _tails(q, links, fm):
     U3 = mul(_joint_link(q[4], links[4]), U4, fm)
     U2 = mul(_joint_link(q[3], links[3]), U3, fm)
     U1 = mul(_joint_link(q[2], links[2]), U2, fm)
-    U0 = mul(_joint_link(q[1], links[1]), U1, fm)
-    T = mul(_joint_link(q[0], links[0]), U0, fm)
-    return (U0, U1, U2, U3, U4, eye), T
-
-
-@njit(**_J)
-def _tails_ik(q, cs, links, fm):
-    """:func:`_tails` of an IK solution ``q``, with the cosines and sines ``cs`` of ``q[2]`` and
-    ``q[4]`` that :func:`_ik` computed."""
-    eye = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-    U4 = mul(_joint_link(q[5], links[5]), eye, fm)
-    U3 = mul(_joint_link_known(q[4], links[4], cs[2], cs[3]), U4, fm)
-    U2 = mul(_joint_link(q[3], links[3]), U3, fm)
-    U1 = mul(_joint_link_known(q[2], links[2], cs[0], cs[1]), U2, fm)
     U0 = mul(_joint_link(q[1], links[1]), U1, fm)
     T = mul(_joint_link(q[0], links[0]), U0, fm)
     return (U0, U1, U2, U3, U4, eye), T
@@ -221,10 +195,12 @@ def _axpy6(e, f, m):
 def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
              want_pose, out_pose, mi, r, nl, fm):
     """:func:`.numba_engine._execute` for the lanes' rotors ``r .. r+nl-1``."""
+    npts = pts.shape[0]
+    if npts < 2:  # the scalar kernel's σ (n − 1) or mean (n) divides by zero
+        raise ZeroDivisionError("division by zero")
     E = (_axpy6(ES[0], DQ[0], MC[0]), _axpy6(ES[1], DQ[1], MC[1]), _axpy6(ES[2], DQ[2], MC[2]),
          _axpy6(ES[3], DQ[3], MC[3]), _axpy6(ES[4], DQ[4], MC[4]), _axpy6(ES[5], DQ[5], MC[5]))
     M = pose_with_error(T, end_frame_error(U, E), fm)
-    npts = pts.shape[0]
     e20, e21, e22, e23 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
     if gap_kind == 0:
         for j in range(npts):
@@ -251,8 +227,6 @@ def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std
     for j in range(npts):
         v = vload(g, j) - mean
         vstore(g, j, v * v)
-    if npts == 1:
-        raise ZeroDivisionError("division by zero")
     sd = math.sqrt(_sum(g, npts) / float(npts - 1))
     for k in range(nl):
         out_max[mi, r + k] = lane(mx, k)
@@ -301,8 +275,8 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
     links = link_table(nominal, slots, lc)
     n_modes = mode_kind.shape[0]
     # stage 0: the uncompensated command
-    q0, cs0 = _ik(tTr, ikc, Rh, fm)
-    U0, T0 = _tails_ik(q0, cs0, links, fm)
+    q0 = _ik(tTr, ikc, Rh, fm)
+    U0, T0 = _tails(q0, links, fm)
     eps0 = end_frame_error(U0, Ek)  # ε_s at q0 (Eq. 12); unused when no mode compensates
     for mi in range(n_modes):
         if mode_kind[mi] == 0:
@@ -326,8 +300,8 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
     for st in range(2, 2 + k_max):
         rv = vee(mul(mul(Ti, Tc, fm), _exp_se3(eps[0], eps[1], eps[2], eps[3], eps[4], eps[5], fm), fm))
         Tin = mul(Tin, _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5], fm), fm)
-        q, cs = _ik(Tin, ikc, Rh, fm)
-        U, T = _tails_ik(q, cs, links, fm)
+        q = _ik(Tin, ikc, Rh, fm)
+        U, T = _tails(q, links, fm)
         Tc = T
         if st - 1 < k_max:
             eps = end_frame_error(U, Ek)
@@ -342,6 +316,8 @@ def run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, i
               pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
               Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
     """Rotors ``lo .. hi-1`` with work set ``c``, four at a time (as :func:`.numba_engine.scalar_range`)."""
+    if x.shape[1] < WIDTH * 6 or g.shape[1] < WIDTH * pts.shape[0]:
+        raise ValueError("lane kernel: the work arrays x and g need room for four rotors")
     Abc, xc, gc = Ab[c], x[c], g[c]
     has_I = False
     for mi in range(mode_kind.shape[0]):
