@@ -15,12 +15,17 @@ from tolerance.model.scenario import ModelOptions  # noqa: E402
 from tolerance.simulation import compiled, numba_engine  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.lanes import (  # noqa: E402
+    any_zero,
     clamp_unit,
     fma,
     keep_greater,
     lane,
     pack,
-    select_lt,
+    splat,
+    where_eq,
+    where_gt,
+    where_lt,
+    where_ne,
 )
 from tolerance.simulation.numba_kernels import link_constants  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
@@ -128,10 +133,18 @@ def _lane_ops(a, b, c, out):
             pack(c[i], c[i + 1], c[i + 2], c[i + 3])
         res = (x + y, x - y, x * y, x / y, -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x),
                math.cos(x), math.sin(x), math.asin(x), math.atan2(x, y), clamp_unit(x), keep_greater(x, y),
-               select_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3)
+               where_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3, where_gt(x, y, z, y), where_eq(x, y, z, y),
+               where_ne(x, 0.0, y, z), splat(1.0 if any_zero(x) else 0.0))
         for k in range(len(res)):
             for j in range(4):
                 out[k, i + j] = lane(res[k], j)
+
+
+@njit(cache=False)
+def any_zero4(a, i):
+    """Some value of ``a``'s group of four holding ``a[i]`` is ±0."""
+    g = i - i % 4
+    return a[g] == 0.0 or a[g + 1] == 0.0 or a[g + 2] == 0.0 or a[g + 3] == 0.0
 
 
 @njit(cache=False)
@@ -151,7 +164,8 @@ def _scalar_ops(a, b, c, out):
                -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x) if x >= 0.0 or x != x else np.nan,
                math.cos(x) if abs(x) < np.inf else np.nan, math.sin(x) if abs(x) < np.inf else np.nan,
                math.asin(x) if abs(x) <= 1.0 or x != x else np.nan, math.atan2(x, y), s, m,
-               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3)
+               y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3, z if x > y else y, z if x == y else y,
+               y if x != 0.0 else z, 1.0 if any_zero4(a, i) else 0.0)
         for k in range(len(res)):
             out[k, i] = res[k]
 
@@ -166,7 +180,7 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     c = np.tile(SPECIAL, n * n)
     pad = (-a.size) % 4
     a, b, c = (np.r_[v, np.zeros(pad)] for v in (a, b, c))
-    got, ref = np.empty((18, a.size)), np.empty((18, a.size))
+    got, ref = np.empty((22, a.size)), np.empty((22, a.size))
     with np.errstate(all="ignore"):
         _lane_ops(a, b, c, got)
         _scalar_ops(a, b, c, ref)
@@ -178,7 +192,8 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
 
 def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, scenario):
     """A method II mode of zero iterations built directly (parse_mode refuses "II-0"); work arrays
-    without room for four rotors; fewer than two measuring points (the σ divides by n − 1)."""
+    without room for four rotors; fewer than two measuring points (the σ divides by n − 1); a
+    singular method I system (a zero pivot)."""
     from tolerance.model.compensation import Mode
 
     tT, dq = _inputs(rig, scenario, 9)
@@ -191,10 +206,14 @@ def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, 
     work["g"] = np.empty((1, scenario.circle.points().shape[0]))  # the scalar kernel's size
     with pytest.raises(ValueError, match="four rotors"):
         numba_engine.run_serial(*a.named(work).values(), a.N)
+    singular = compiled.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
+                                    link_constants=link_constants)
+    singular.inputs["mcols"][0, 2] = 0.0  # joint 3 moves nothing: J has a zero column, a zero pivot
     a.inputs["pts"] = np.ascontiguousarray(a.inputs["pts"][:1])
-    for fn in (numba_engine.run_reference, numba_engine.run_serial):
-        with pytest.raises(ZeroDivisionError, match="division by zero"):
-            fn(*a.named(a.work(1)).values(), a.N)
+    for args in (a, singular):
+        for fn in (numba_engine.run_reference, numba_engine.run_serial):
+            with pytest.raises(ZeroDivisionError, match="division by zero"):
+                fn(*args.named(args.work(1)).values(), args.N)
 
 
 def test_numba_cache_of_the_kernel_is_dropped_when_any_of_its_sources_changes(tmp_path):

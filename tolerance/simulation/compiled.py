@@ -194,7 +194,8 @@ def kernel_args(rig: Rig, scenario, modes, comp: Compensation, options, tT, dq, 
                   mode_kind=mode_kind, mode_iter=mode_iter, kappa=float(comp.kappa), lam=float(comp.lam),
                   k_max=k_max, need_eps0=bool(need_eps0), fm=bool(matmul_uses_fma()))
     # the augmented system of method I, its solution, the gaps
-    work_shapes = dict(Ab=(6, n + 1), x=(_LANES * n,), g=(_LANES * pts.shape[0],))
+    # (the lane kernel keeps its system and solution in x: 6 rows of n + 1, then n, per lane)
+    work_shapes = dict(Ab=(6, n + 1), x=(_LANES * (6 * (n + 1) + n),), g=(_LANES * pts.shape[0],))
     outputs = dict(out_max=np.empty((n_modes, N)), out_std=np.empty((n_modes, N)),
                    out_ok=np.empty((n_modes, N), dtype=np.bool_), want_pose=bool(pose),
                    out_pose=np.empty((n_modes, N if pose else 0, 3)))  # never touched without ``pose``

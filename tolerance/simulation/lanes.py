@@ -26,7 +26,7 @@ from numba.extending import intrinsic, models, overload, register_model
 from numba.np.arrayobj import make_array
 
 __all__ = ["WIDTH", "Lanes", "lanes", "fma", "pack", "lane", "splat", "load_row", "vstore", "vload",
-           "keep_greater", "select_lt", "clamp_unit"]
+           "keep_greater", "where_lt", "where_gt", "where_eq", "where_ne", "any_zero", "clamp_unit"]
 
 #: Rotors per lane vector (AVX2 ``ymm``: four doubles; eight, ``zmm``, measured slower).
 WIDTH = 4
@@ -245,17 +245,45 @@ def _select(pred: str, swap: bool):
 keep_greater = _select(">", False)
 
 
+def _where(pred: str, ordered: bool, doc: str):
+    @intrinsic
+    def op(typingctx, u, v, x, y):
+        if not (_accepts(u, v) and _accepts(x, y)):
+            return None
+
+        def codegen(context, builder, sig, args):
+            uu, vv, xx, yy = (_as_vec(context, builder, t, a) for t, a in zip(sig.args, args, strict=True))
+            cmp = builder.fcmp_ordered if ordered else builder.fcmp_unordered
+            return builder.select(cmp(pred, uu, vv), xx, yy)
+
+        return lanes(u, v, x, y), codegen
+
+    op.__doc__ = doc
+    return op
+
+
+# ``x if u OP v else y`` per lane, with Python's comparison of floats (lanes or scalars broadcast)
+where_lt = _where("<", True, "``x if u < v else y`` per lane (False for NaN).")
+where_gt = _where(">", True, "``x if u > v else y`` per lane (False for NaN).")
+where_eq = _where("==", True, "``x if u == v else y`` per lane (False for NaN).")
+where_ne = _where("!=", False, "``x if u != v else y`` per lane (True for NaN, as Python's ``!=``).")
+
+
 @intrinsic
-def select_lt(typingctx, a, lim, x, y):
-    """``x if a < lim else y`` per lane (``lim`` a scalar or lanes)."""
-    if not (isinstance(a, Lanes) and _accepts(a, lim) and isinstance(x, Lanes) and isinstance(y, Lanes)):
+def any_zero(typingctx, v):
+    """True if some lane of ``v`` is ±0.0."""
+    if not isinstance(v, Lanes):
         return None
 
     def codegen(context, builder, sig, args):
-        av, lv = args[0], _as_vec(context, builder, sig.args[1], args[1])
-        return builder.select(builder.fcmp_ordered("<", av, lv), args[2], args[3])
+        zero = _as_vec(context, builder, nbt.float64, ir.Constant(_D, 0.0))
+        m = builder.fcmp_ordered("==", args[0], zero)
+        out = builder.extract_element(m, ir.Constant(_i32, 0))
+        for i in range(1, WIDTH):
+            out = builder.or_(out, builder.extract_element(m, ir.Constant(_i32, i)))
+        return out
 
-    return lanes(a, lim, x, y), codegen
+    return nbt.boolean(v), codegen
 
 
 @intrinsic
@@ -294,8 +322,8 @@ def pack(typingctx, a, b, c, d):
 
 @intrinsic
 def splat(typingctx, x):
-    """``x`` in every lane."""
-    if not _is_real(x):
+    """``x`` in every lane (lanes are themselves)."""
+    if not (_is_real(x) or isinstance(x, Lanes)):
         return None
 
     def codegen(context, builder, sig, args):

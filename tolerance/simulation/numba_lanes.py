@@ -14,15 +14,17 @@ scalars and are broadcast where they meet lanes. What differs from the scalar ke
   (:func:`~.lanes.clamp_unit`), the small-angle branch of ``H(e)`` (both paths are computed,
   each lane takes its own; the discarded path may divide by zero, unchecked), the running
   maximum of the gaps (:func:`~.lanes.keep_greater`).
-* **Per lane, in scalar code:** the libm calls (``cos``, ``sin``, ``asin``, ``atan2``),
-  method I's Gaussian elimination (its pivot search, row swaps and zero skip are the scalar
-  :func:`~.numba_kernels.solve`'s, run once per lane), the joint-limit test and the writes
-  of the outputs.
+* **Method I's Gaussian elimination** (:func:`_solve_lanes`): each lane's pivot choice, row
+  swaps and zero-multiplier skips are selects; a zero pivot in any lane raises, as the
+  scalar solver's division does.
+* **Per lane, in scalar code:** the libm calls (``cos``, ``sin``, ``asin``, ``atan2``), the
+  joint-limit test and the writes of the outputs.
 * **The last group** of a range with fewer than four rotors is padded with copies of its
   last rotor; the padded lanes are computed and never written.
 
-Work arrays: ``x`` holds ``4·6`` values and ``g`` ``4·n`` (lane-major per point); the scalar
-kernel uses the first ``6`` and ``n`` of the same arrays.
+Work arrays: ``x`` holds ``4·48`` values (method I's system and solution on lanes) and ``g``
+``4·n`` (lane-major per point); the scalar kernel uses the first ``6`` and ``n`` of the same
+arrays (and ``Ab``, which the lane kernel leaves alone).
 
 Numba's cache of the kernel is dropped when this file or any other of its sources changes
 (:mod:`.kernel_cache`).
@@ -36,15 +38,18 @@ from numba import njit
 
 from .lanes import (
     WIDTH,
+    any_zero,
     clamp_unit,
     keep_greater,
     lane,
     load_row,
-    pack,
-    select_lt,
     splat,
     vload,
     vstore,
+    where_eq,
+    where_gt,
+    where_lt,
+    where_ne,
 )
 from .numba_kernels import (
     ad_inv,
@@ -58,7 +63,6 @@ from .numba_kernels import (
     pose_with_error,
     rh_dot,
     rows,
-    solve,
     vee,
 )
 
@@ -126,8 +130,8 @@ def _exp_se3(e0, e1, e2, w0, w1, w2, fm):
     """:func:`~.numba_kernels.exp_se3` on lanes: both of its branches, each lane taking its own."""
     th2 = w0 * w0 + w1 * w1 + w2 * w2
     th = math.sqrt(th2)
-    s1 = select_lt(th2, 1e-16, 1.0 - th2 / 6.0, math.sin(th) / th)
-    s2 = select_lt(th2, 1e-16, 0.5 - th2 / 24.0, (1.0 - math.cos(th)) / (th * th))
+    s1 = where_lt(th2, 1e-16, 1.0 - th2 / 6.0, math.sin(th) / th)
+    s2 = where_lt(th2, 1e-16, 0.5 - th2 / 24.0, (1.0 - math.cos(th)) / (th * th))
     return exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm)
 
 
@@ -240,22 +244,58 @@ def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std
 
 
 @njit(**_J)
-def _solve_lanes(J, eps0, Ab, x):
-    """Method I's system ``[J | ε_s]`` solved lane by lane with the scalar :func:`solve`;
-    the solution as 6 lanes (``x`` holds lane ``l``'s at ``x[6l .. 6l+5]``)."""
-    for k in range(WIDTH):
-        for i in range(6):
-            Ab[i, 0] = lane(J[0][i], k)
-            Ab[i, 1] = lane(J[1][i], k)
-            Ab[i, 2] = lane(J[2][i], k)
-            Ab[i, 3] = lane(J[3][i], k)
-            Ab[i, 4] = lane(J[4][i], k)
-            Ab[i, 5] = lane(J[5][i], k)
-            Ab[i, 6] = lane(eps0[i], k)
-        solve(Ab, x[6 * k:6 * k + 6])
-    return (pack(x[0], x[6], x[12], x[18]), pack(x[1], x[7], x[13], x[19]),
-            pack(x[2], x[8], x[14], x[20]), pack(x[3], x[9], x[15], x[21]),
-            pack(x[4], x[10], x[16], x[22]), pack(x[5], x[11], x[17], x[23]))
+def _col6(W, c, v):
+    """Column ``c`` of the lane system in ``W`` (rows of 7 lane vectors) set to the 6-vector ``v``."""
+    vstore(W, c, splat(v[0]))
+    vstore(W, 7 + c, splat(v[1]))
+    vstore(W, 14 + c, splat(v[2]))
+    vstore(W, 21 + c, splat(v[3]))
+    vstore(W, 28 + c, splat(v[4]))
+    vstore(W, 35 + c, splat(v[5]))
+
+
+@njit(**_J)
+def _solve_lanes(J, eps0, W):
+    """Method I's system ``[J | ε_s]`` (Eq. 13) solved in every lane as :func:`~.numba_kernels.solve`
+    solves it: Gaussian elimination with partial pivoting, each lane choosing its own pivot rows
+    (the first largest ``|a|``, strictly greater), its swaps and its zero-multiplier skips as
+    selects, every arithmetic step in the scalar order. ``W`` holds the system as 6 rows of 7 lane
+    vectors (``vload(W, 7r + k)``) and the solution after them (``vload(W, 42 + k)``). A zero pivot
+    in some lane raises ZeroDivisionError, as the scalar solver's division by it does."""
+    _col6(W, 0, J[0])
+    _col6(W, 1, J[1])
+    _col6(W, 2, J[2])
+    _col6(W, 3, J[3])
+    _col6(W, 4, J[4])
+    _col6(W, 5, J[5])
+    _col6(W, 6, eps0)
+    m = 6
+    for c in range(m):
+        p = splat(float(c))
+        big = abs(vload(W, 7 * c + c))
+        for r in range(c + 1, m):
+            v = abs(vload(W, 7 * r + c))
+            p = where_gt(v, big, splat(float(r)), p)
+            big = where_gt(v, big, v, big)
+        for r in range(c + 1, m):  # the lanes whose pivot row is r swap rows c and r
+            for k in range(c, m + 1):
+                a, b = vload(W, 7 * c + k), vload(W, 7 * r + k)
+                vstore(W, 7 * c + k, where_eq(p, float(r), b, a))
+                vstore(W, 7 * r + k, where_eq(p, float(r), a, b))
+        piv = vload(W, 7 * c + c)
+        if any_zero(piv):  # the scalar solver divides by it (below, or in the back substitution)
+            raise ZeroDivisionError("division by zero")
+        for r in range(c + 1, m):
+            f = vload(W, 7 * r + c) / piv
+            for k in range(c + 1, m + 1):
+                a = vload(W, 7 * r + k)
+                vstore(W, 7 * r + k, where_ne(f, 0.0, a - f * vload(W, 7 * c + k), a))
+    for c in range(m - 1, -1, -1):
+        s = vload(W, 7 * c + m)
+        for k in range(c + 1, m):
+            s = s - vload(W, 7 * c + k) * vload(W, 42 + k)
+        vstore(W, 42 + c, s / vload(W, 7 * c + c))
+    return (vload(W, 42), vload(W, 43), vload(W, 44), vload(W, 45), vload(W, 46), vload(W, 47))
 
 
 @njit(**_J)
@@ -286,7 +326,7 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
     if has_I:
         J = (ad_inv(U0[0], MC[0]), ad_inv(U0[1], MC[1]), ad_inv(U0[2], MC[2]),
              ad_inv(U0[3], MC[3]), ad_inv(U0[4], MC[4]), ad_inv(U0[5], MC[5]))
-        xs = _solve_lanes(J, eps0, Ab, x)
+        xs = _solve_lanes(J, eps0, x)
         q = (q0[0] - kappa * xs[0], q0[1] - kappa * xs[1], q0[2] - kappa * xs[2],
              q0[3] - kappa * xs[3], q0[4] - kappa * xs[4], q0[5] - kappa * xs[5])
         U, T = _tails(q, links, fm)
@@ -316,7 +356,7 @@ def run_range(lo, hi, c, tT, dq, nominal, slots, lc, mcols, e_known, e_static, i
               pts, gap_kind, mode_kind, mode_iter, kappa, lam, k_max, need_eps0, fm,
               Ab, x, g, out_max, out_std, out_ok, want_pose, out_pose):
     """Rotors ``lo .. hi-1`` with work set ``c``, four at a time (as :func:`.numba_engine.scalar_range`)."""
-    if x.shape[1] < WIDTH * 6 or g.shape[1] < WIDTH * pts.shape[0]:
+    if x.shape[1] < WIDTH * 48 or g.shape[1] < WIDTH * pts.shape[0]:
         raise ValueError("lane kernel: the work arrays x and g need room for four rotors")
     Abc, xc, gc = Ab[c], x[c], g[c]
     has_I = False
