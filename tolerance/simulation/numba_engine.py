@@ -75,7 +75,9 @@ from .numba_kernels import (
     ZERO6,
     actual_errors,
     ad_inv,
+    axial_gap,
     borrow,
+    distance_gap,
     end_frame_error,
     exp_se3,
     ik,
@@ -111,19 +113,16 @@ def _execute(q, U, T, Ti, dq, e_static, ks, mcols, limits, pts, gap_kind,
     # E = tT⁻¹ · (T + ΔT)
     npts = pts.shape[0]
     # row 2 of E, which both gap kinds (and the pose) need
-    e20, e21, e22, e23 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
+    E2 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
+    e20, e21, e23 = E2[0], E2[1], E2[3]
     if gap_kind == 0:  # axial: |[0 0 1 0]·E·p_j|, needs row 2 of E only
         for j in range(npts):
-            g[j] = abs(e20 * pts[j, 0] + e21 * pts[j, 1] + e23)
+            g[j] = axial_gap(e20, e21, e23, pts[j, 0], pts[j, 1])
     else:  # distance: ‖E·p_j − p_j‖
-        e00, e01, e02, e03 = mul_row(Ti[0], Ti[1], Ti[2], Ti[3], M, fm)
-        e10, e11, e12, e13 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
+        E0 = mul_row(Ti[0], Ti[1], Ti[2], Ti[3], M, fm)
+        E1 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
         for j in range(npts):
-            px, py, pz = pts[j, 0], pts[j, 1], pts[j, 2]
-            v0 = ((e00 * px + e02 * pz) + (e01 * py + e03)) - px
-            v1 = ((e10 * px + e12 * pz) + (e11 * py + e13)) - py
-            v2 = ((e20 * px + e22 * pz) + (e21 * py + e23)) - pz
-            g[j] = math.sqrt(((0.0 + v0 * v0) + v1 * v1) + v2 * v2)
+            g[j] = distance_gap(E0, E1, E2, pts[j, 0], pts[j, 1], pts[j, 2])
     if want_pose:
         out_pose[mi, r, 0] = e23
         out_pose[mi, r, 1] = e21

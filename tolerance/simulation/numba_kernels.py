@@ -31,7 +31,8 @@ from . import kernel_cache
 from .lanes import fma
 
 __all__ = ["fma", "madd", "borrow", "IDENT", "ZERO6", "link_constants", "link", "mul",
-           "mul_row", "load", "inverse", "exp_se3", "exp_terms", "vee", "rh_dot", "ik", "link_table", "rows", "joint_link",
+           "mul_row", "load", "inverse", "exp_se3", "exp_terms", "vee", "rh_dot", "ik_sin_alpha", "ik_from", "ik",
+           "axial_gap", "distance_gap", "link_table", "rows", "joint_link",
            "tails", "ad_inv", "end_frame_error", "pose_with_error", "actual_errors", "solve", "np_sum"]
 
 
@@ -199,16 +200,17 @@ def rh_dot(t0, t1, t2, h0, h1, h2, fm):
 
 
 @njit(cache=True, fastmath=False, forceinline=True)
-def ik(T, ikc, Rh, fm):
-    """Closed-form inverse kinematics (methods §2.3) of the pose ``T``: ``q`` (6-tuple)."""
+def ik_sin_alpha(T, Rh, fm):
+    """``sin α`` of the closed-form IK (methods §2.3) of the pose ``T``, before its clamp to [−1, 1]."""
+    return -rh_dot(T[4], T[5], T[6], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm)
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def ik_from(T, s, ikc, Rh, fm):
+    """The closed-form IK's ``q`` (6-tuple) of the pose ``T`` from its clamped ``sin α``, ``s``."""
     a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
         ikc[0], ikc[1], ikc[2], ikc[3], ikc[4], ikc[5], ikc[6], ikc[7], ikc[8]
     )
-    s = -rh_dot(T[4], T[5], T[6], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm)
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
     alpha = math.asin(s)
     gamma = math.atan2(rh_dot(T[4], T[5], T[6], Rh[0, 0], Rh[0, 1], Rh[0, 2], fm),
                        rh_dot(T[4], T[5], T[6], Rh[1, 0], Rh[1, 1], Rh[1, 2], fm))
@@ -222,6 +224,32 @@ def ik(T, ikc, Rh, fm):
     dd4 = T[7] - a1 + d6 * sa
     dd1 = T[11] - a2 + sb * h - cb * reach
     return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma)
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def ik(T, ikc, Rh, fm):
+    """Closed-form inverse kinematics (methods §2.3) of the pose ``T``: ``q`` (6-tuple)."""
+    s = ik_sin_alpha(T, Rh, fm)
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    return ik_from(T, s, ikc, Rh, fm)
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def axial_gap(e20, e21, e23, px, py):
+    """``|[0 0 1 0]·E·p|`` of the measuring point ``p = (px, py, 0)`` from row 2 of ``E``."""
+    return abs(e20 * px + e21 * py + e23)
+
+
+@njit(cache=True, fastmath=False, forceinline=True)
+def distance_gap(E0, E1, E2, px, py, pz):
+    """``‖E·p − p‖`` of the measuring point ``p`` from the rows ``E0, E1, E2`` (4-tuples) of ``E``."""
+    v0 = ((E0[0] * px + E0[2] * pz) + (E0[1] * py + E0[3])) - px
+    v1 = ((E1[0] * px + E1[2] * pz) + (E1[1] * py + E1[3])) - py
+    v2 = ((E2[0] * px + E2[2] * pz) + (E2[1] * py + E2[3])) - pz
+    return math.sqrt(((0.0 + v0 * v0) + v1 * v1) + v2 * v2)
 
 
 @njit(cache=True, fastmath=False, forceinline=True)

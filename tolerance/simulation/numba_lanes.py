@@ -53,15 +53,18 @@ from .lanes import (
 )
 from .numba_kernels import (
     ad_inv,
+    axial_gap,
+    distance_gap,
     end_frame_error,
     exp_terms,
+    ik_from,
+    ik_sin_alpha,
     inverse,
     link,
     link_table,
     mul,
     mul_row,
     pose_with_error,
-    rh_dot,
     rows,
     vee,
 )
@@ -106,23 +109,7 @@ def _mod4(rr, k):
 @njit(**_J)
 def _ik(T, ikc, Rh, fm):
     """:func:`~.numba_kernels.ik` on lanes (its clamp as a select)."""
-    a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
-        ikc[0], ikc[1], ikc[2], ikc[3], ikc[4], ikc[5], ikc[6], ikc[7], ikc[8]
-    )
-    s = clamp_unit(-rh_dot(T[4], T[5], T[6], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm))
-    alpha = math.asin(s)
-    gamma = math.atan2(rh_dot(T[4], T[5], T[6], Rh[0, 0], Rh[0, 1], Rh[0, 2], fm),
-                       rh_dot(T[4], T[5], T[6], Rh[1, 0], Rh[1, 1], Rh[1, 2], fm))
-    beta = math.atan2(rh_dot(T[0], T[1], T[2], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm),
-                      rh_dot(T[8], T[9], T[10], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm))
-    cb, sb = math.cos(beta), math.sin(beta)
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    reach = a4 + d6 * ca
-    h = a3 + d5
-    dd2 = T[3] - cb * h - sb * reach
-    dd4 = T[7] - a1 + d6 * sa
-    dd1 = T[11] - a2 + sb * h - cb * reach
-    return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma)
+    return ik_from(T, clamp_unit(ik_sin_alpha(T, Rh, fm)), ikc, Rh, fm)
 
 
 @njit(**_J)
@@ -205,19 +192,16 @@ def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std
     E = (_axpy6(ES[0], DQ[0], MC[0]), _axpy6(ES[1], DQ[1], MC[1]), _axpy6(ES[2], DQ[2], MC[2]),
          _axpy6(ES[3], DQ[3], MC[3]), _axpy6(ES[4], DQ[4], MC[4]), _axpy6(ES[5], DQ[5], MC[5]))
     M = pose_with_error(T, end_frame_error(U, E), fm)
-    e20, e21, e22, e23 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
+    E2 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
+    e20, e21, e23 = E2[0], E2[1], E2[3]
     if gap_kind == 0:
         for j in range(npts):
-            vstore(g, j, abs(e20 * pts[j, 0] + e21 * pts[j, 1] + e23))
+            vstore(g, j, axial_gap(e20, e21, e23, pts[j, 0], pts[j, 1]))
     else:
-        e00, e01, e02, e03 = mul_row(Ti[0], Ti[1], Ti[2], Ti[3], M, fm)
-        e10, e11, e12, e13 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
+        E0 = mul_row(Ti[0], Ti[1], Ti[2], Ti[3], M, fm)
+        E1 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
         for j in range(npts):
-            px, py, pz = pts[j, 0], pts[j, 1], pts[j, 2]
-            v0 = ((e00 * px + e02 * pz) + (e01 * py + e03)) - px
-            v1 = ((e10 * px + e12 * pz) + (e11 * py + e13)) - py
-            v2 = ((e20 * px + e22 * pz) + (e21 * py + e23)) - pz
-            vstore(g, j, math.sqrt(((0.0 + v0 * v0) + v1 * v1) + v2 * v2))
+            vstore(g, j, distance_gap(E0, E1, E2, pts[j, 0], pts[j, 1], pts[j, 2]))
     if want_pose:
         me20 = -e20
         for k in range(nl):
@@ -314,39 +298,40 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
     Ti = inverse(tTr)
     links = link_table(nominal, slots, lc)
     n_modes = mode_kind.shape[0]
-    # stage 0: the uncompensated command
+    ml = -lam
+    # stage 0, the uncompensated command q0, and ε_s at q0 (Eq. 12; unused when no mode compensates)
     q0 = _ik(tTr, ikc, Rh, fm)
     U0, T0 = _tails(q0, links, fm)
-    eps0 = end_frame_error(U0, Ek)  # ε_s at q0 (Eq. 12); unused when no mode compensates
-    for mi in range(n_modes):
-        if mode_kind[mi] == 0:
-            _execute(q0, U0, T0, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
-                     want_pose, out_pose, mi, r, nl, fm)
-    # stage 1: method I (Eq. 13)
-    if has_I:
-        J = (ad_inv(U0[0], MC[0]), ad_inv(U0[1], MC[1]), ad_inv(U0[2], MC[2]),
-             ad_inv(U0[3], MC[3]), ad_inv(U0[4], MC[4]), ad_inv(U0[5], MC[5]))
-        xs = _solve_lanes(J, eps0, x)
-        q = (q0[0] - kappa * xs[0], q0[1] - kappa * xs[1], q0[2] - kappa * xs[2],
-             q0[3] - kappa * xs[3], q0[4] - kappa * xs[4], q0[5] - kappa * xs[5])
-        U, T = _tails(q, links, fm)
-        for mi in range(n_modes):
-            if mode_kind[mi] == 1:
-                _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
-                         want_pose, out_pose, mi, r, nl, fm)
-    # stages 2..: method II's chain (Eqs. 14-15), one serving every II-K
-    ml = -lam
+    eps0 = end_frame_error(U0, Ek)
+    # as the scalar kernel, one loop over the commands (stage 1 method I's, stage 1 + k method II's
+    # iteration k) with one copy of the execution
     Tin, Tc, eps = tTr, T0, eps0
-    for st in range(2, 2 + k_max):
-        rv = vee(mul(mul(Ti, Tc, fm), _exp_se3(eps[0], eps[1], eps[2], eps[3], eps[4], eps[5], fm), fm))
-        Tin = mul(Tin, _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5], fm), fm)
-        q = _ik(Tin, ikc, Rh, fm)
-        U, T = _tails(q, links, fm)
-        Tc = T
-        if st - 1 < k_max:
-            eps = end_frame_error(U, Ek)
+    for st in range(2 + k_max):
+        if st == 0:
+            q, U, T = q0, U0, T0
+        else:
+            if st == 1:
+                if not has_I:
+                    continue
+                # Eq. 13: J_q(q0) augmented with ε_s(q0)
+                J = (ad_inv(U0[0], MC[0]), ad_inv(U0[1], MC[1]), ad_inv(U0[2], MC[2]),
+                     ad_inv(U0[3], MC[3]), ad_inv(U0[4], MC[4]), ad_inv(U0[5], MC[5]))
+                xs = _solve_lanes(J, eps0, x)
+                q = (q0[0] - kappa * xs[0], q0[1] - kappa * xs[1], q0[2] - kappa * xs[2],
+                     q0[3] - kappa * xs[3], q0[4] - kappa * xs[4], q0[5] - kappa * xs[5])
+            else:  # Eqs. 14-15: T_in ← T_in · H(−λ·vee(tT⁻¹ · T · H(ε))), one chain for every II-K
+                rv = vee(mul(mul(Ti, Tc, fm), _exp_se3(eps[0], eps[1], eps[2], eps[3], eps[4], eps[5], fm), fm))
+                Tin = mul(Tin, _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5],
+                                        fm), fm)
+                q = _ik(Tin, ikc, Rh, fm)
+            U, T = _tails(q, links, fm)
+            if st >= 2:
+                Tc = T
+                if st - 1 < k_max:
+                    eps = end_frame_error(U, Ek)
         for mi in range(n_modes):
-            if mode_kind[mi] == 2 and mode_iter[mi] == st - 1:
+            kind = mode_kind[mi]
+            if (kind == 0 and st == 0) or (kind == 1 and st == 1) or (kind == 2 and mode_iter[mi] == st - 1):
                 _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std, out_ok,
                          want_pose, out_pose, mi, r, nl, fm)
 
