@@ -137,32 +137,30 @@ def test_run_study_records_threads_and_versions_are_cached(paper_study):
     assert package_versions()["numpy"] == np.__version__  # a copy each call
 
 
-def test_compile_note_needs_fresh_indexes_of_both_kernels(tmp_path, monkeypatch):
-    """The 'compiling once' note is due unless numba's index files of both kernels are newer than the
-    engine's source: a missing kernel or an index older than the source (numba recompiles then) counts."""
+def test_compile_note_needs_a_cache_of_both_kernels_from_these_sources(tmp_path, monkeypatch):
+    """The 'compiling once' note is due unless the kernel cache is stamped with the current sources'
+    digest and numba's index files of both kernels are there; a changed source (whatever its time)
+    or a missing kernel counts, a source touched without a change does not."""
     import os
 
+    from tolerance.simulation import kernel_cache
     from tolerance.simulation.engines import compile_pending
 
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
-    src = tmp_path / "numba_engine.py"
-    src.write_text("# engine")
+    for name in kernel_cache.SOURCES:
+        (tmp_path / name).write_text(f"# {name}\n")
     cache = tmp_path / "__pycache__"
-    cache.mkdir()
-    os.utime(src, (1_000, 1_000))
     assert compile_pending(tmp_path)  # no cache at all
-    serial = cache / "numba_engine.run_serial-229.py311.nbi"
-    serial.write_bytes(b"")
-    os.utime(serial, (2_000, 2_000))
+    kernel_cache.drop_stale(cache, tmp_path)  # what the first import does: the stamp
+    assert compile_pending(tmp_path)  # stamped, but nothing compiled yet
+    (cache / "numba_engine.run_serial-229.py311.nbi").write_bytes(b"")
     assert compile_pending(tmp_path)  # one kernel only
-    parallel = cache / "numba_engine.run_parallel-243.py311.nbi"
-    parallel.write_bytes(b"")
-    os.utime(parallel, (500, 500))
-    assert compile_pending(tmp_path)  # the parallel kernel's index predates the source: stale
-    os.utime(parallel, (2_000, 2_000))
+    (cache / "numba_engine.run_parallel-243.py311.nbi").write_bytes(b"")
     assert not compile_pending(tmp_path)
-    os.utime(src, (3_000, 3_000))  # the source edited after both
+    os.utime(tmp_path / "numba_engine.py", (4_000_000_000, 4_000_000_000))  # touched, not changed
+    assert not compile_pending(tmp_path)
+    (tmp_path / "numba_lanes.py").write_text("# edited\n")  # a helper file alone changed
     assert compile_pending(tmp_path)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
     assert not compile_pending(tmp_path)  # a cache elsewhere: nothing to judge from

@@ -109,30 +109,32 @@ def resolve_engine(options: ModelOptions, engine: str = "auto", rig: Rig | None 
 
 def compile_pending(here=None) -> bool:
     """True if the compiled engine has no cache yet, so that its first use compiles it (about
-    20–40 s); judged from numba's index files of the kernels beside the engine's module
-    (``here``: the folder of ``numba_engine.py``, by default this package's)."""
+    20–40 s); judged beside the engine's module (``here``: the folder of ``numba_engine.py``, by
+    default this package's) from the kernel cache's stamp of its sources
+    (:mod:`.kernel_cache`: a cache built from other sources is dropped on first use) and from
+    numba's index files of both kernels a run may use. Modification times are not compared:
+    numba keys its cache on the contents of a source, not on its time."""
     import os
     from pathlib import Path
+
+    from . import kernel_cache
 
     if os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("NUMBA_DISABLE_JIT"):
         return False  # a cache elsewhere, or no compiling at all: nothing to say
     if here is None:
-        from . import aot_kernel, kernel_cache
+        from . import aot_kernel
 
         if aot_kernel.load() is not None:
             return False  # the ahead-of-time kernel runs: nothing is compiled
-        pkg = Path(__file__).resolve().parent
-        try:  # a cache built from other sources is dropped on first use (kernel_cache.drop_stale)
-            if (pkg / "__pycache__" / kernel_cache.STAMP).read_text().strip() != kernel_cache.sources_digest(pkg):
-                return True
-        except OSError:
-            return True
     here = Path(__file__).resolve().parent if here is None else Path(here)
-    source = (here / "numba_engine.py").stat().st_mtime
-    # an index written after the engine's source last changed (an older one is stale: numba
-    # recompiles), for both kernels a run may use
-    fresh = [f for f in (here / "__pycache__").glob("numba_engine.run_*-*.nbi") if f.stat().st_mtime >= source]
-    return not ({"serial", "parallel"} <= {f.name.split(".run_")[1].split("-")[0] for f in fresh})
+    cache = here / "__pycache__"
+    try:
+        if (cache / kernel_cache.STAMP).read_text().strip() != kernel_cache.sources_digest(here):
+            return True
+    except OSError:
+        return True
+    kernels = {f.name.split(".run_")[1].split("-")[0] for f in cache.glob("numba_engine.run_*-*.nbi")}
+    return not {"serial", "parallel"} <= kernels
 
 
 def engine_loader(engine: str | None) -> str | None:
