@@ -16,10 +16,9 @@ from tolerance.simulation import compiled, numba_engine  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.lanes import (  # noqa: E402
     any_zero,
-    clamp_unit,
     fma,
-    keep_greater,
     lane,
+    like,
     pack,
     splat,
     where_eq,
@@ -132,9 +131,10 @@ def _lane_ops(a, b, c, out):
         x, y, z = pack(a[i], a[i + 1], a[i + 2], a[i + 3]), pack(b[i], b[i + 1], b[i + 2], b[i + 3]), \
             pack(c[i], c[i + 1], c[i + 2], c[i + 3])
         res = (x + y, x - y, x * y, x / y, -x, fma(x, y, z), fma(x, 2.5, z), abs(x), math.sqrt(x),
-               math.cos(x), math.sin(x), math.asin(x), math.atan2(x, y), clamp_unit(x), keep_greater(x, y),
+               math.cos(x), math.sin(x), math.asin(x), math.atan2(x, y),
+               where_gt(x, 1.0, 1.0, where_lt(x, -1.0, -1.0, x)), where_gt(y, x, y, x),
                where_lt(x, 1e-16, y, z), 1.0 - x / 6.0, x * 3, where_gt(x, y, z, y), where_eq(x, y, z, y),
-               where_ne(x, 0.0, y, z), splat(1.0 if any_zero(x) else 0.0))
+               where_ne(x, 0.0, y, z), splat(1.0 if any_zero(x) else 0.0), like(a[i], x) + like(3, x))
         for k in range(len(res)):
             for j in range(4):
                 out[k, i + j] = lane(res[k], j)
@@ -165,9 +165,15 @@ def _scalar_ops(a, b, c, out):
                math.cos(x) if abs(x) < np.inf else np.nan, math.sin(x) if abs(x) < np.inf else np.nan,
                math.asin(x) if abs(x) <= 1.0 or x != x else np.nan, math.atan2(x, y), s, m,
                y if x < 1e-16 else z, 1.0 - x / 6.0, x * 3, z if x > y else y, z if x == y else y,
-               y if x != 0.0 else z, 1.0 if any_zero4(a, i) else 0.0)
+               y if x != 0.0 else z, 1.0 if any_zero4(a, i) else 0.0, like(a[i - i % 4], x) + like(3, x))
         for k in range(len(res)):
             out[k, i] = res[k]
+
+
+def test_lane_width_is_the_one_the_work_arrays_are_sized_for():
+    from tolerance.simulation.lanes import WIDTH
+
+    assert compiled._LANES == WIDTH
 
 
 def test_lane_operations_are_their_scalar_operations_bit_for_bit():
@@ -180,7 +186,7 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     c = np.tile(SPECIAL, n * n)
     pad = (-a.size) % 4
     a, b, c = (np.r_[v, np.zeros(pad)] for v in (a, b, c))
-    got, ref = np.empty((22, a.size)), np.empty((22, a.size))
+    got, ref = np.empty((23, a.size)), np.empty((23, a.size))
     with np.errstate(all="ignore"):
         _lane_ops(a, b, c, got)
         _scalar_ops(a, b, c, ref)

@@ -39,14 +39,14 @@ from pathlib import Path
 import numpy as np
 
 from ..versions import installed_version
-from . import cancel
+from . import cancel, kernel_cache
 
 __all__ = ["enabled", "cache_root", "key", "kernel_dir", "build", "load", "Kernel", "signature", "build_at_exit"]
 
 #: Bump to invalidate every cached kernel (a change of the C ABI below).
 ABI = 1
 _HERE = Path(__file__).resolve().parent
-_SOURCES = ("numba_engine.py", "numba_lanes.py", "numba_kernels.py", "lanes.py", "compiled.py", "aot_kernel.py")
+_SOURCES = (*kernel_cache.SOURCES, "compiled.py", "aot_kernel.py")
 _RUN, _LC = "tol_run_range", "tol_link_constants"
 _DTYPES = {"<f8": "float64", "<i8": "int64", "|b1": "bool"}
 
@@ -71,16 +71,13 @@ def key() -> dict:
     """What a kernel object is valid for (``llvmlite.binding`` is imported for the host's CPU)."""
     import llvmlite.binding as ll
 
-    h = hashlib.sha256()
-    for name in _SOURCES:
-        h.update(name.encode() + b"\0" + (_HERE / name).read_bytes())
     try:
         features = ll.get_host_cpu_features().flatten()
     except RuntimeError:
         features = ""
     return {
         "abi": ABI,
-        "source_sha256": h.hexdigest(),
+        "source_sha256": kernel_cache.sources_digest(_HERE, _SOURCES),
         "numba": installed_version("numba"),
         "llvmlite": installed_version("llvmlite"),
         "triple": ll.get_process_triple(),

@@ -25,9 +25,10 @@ STAMP = "tolerance-kernel-sources.sha256"
 _HERE = Path(__file__).resolve().parent
 
 
-def sources_digest(here: Path = _HERE) -> str:
+def sources_digest(here: Path = _HERE, names=SOURCES) -> str:
+    """The sha256 of the files ``names`` in ``here``, each with its name."""
     h = hashlib.sha256()
-    for name in SOURCES:
+    for name in names:
         h.update(name.encode() + b"\0" + (here / name).read_bytes())
     return h.hexdigest()
 

@@ -25,8 +25,8 @@ from numba.core import types as nbt
 from numba.extending import intrinsic, models, overload, register_model
 from numba.np.arrayobj import make_array
 
-__all__ = ["WIDTH", "Lanes", "lanes", "fma", "pack", "lane", "splat", "load_row", "vstore", "vload",
-           "keep_greater", "where_lt", "where_gt", "where_eq", "where_ne", "any_zero", "clamp_unit"]
+__all__ = ["WIDTH", "Lanes", "lanes", "fma", "pack", "lane", "splat", "like", "load_row", "vstore", "vload",
+           "where_lt", "where_gt", "where_eq", "where_ne", "any_zero"]
 
 #: Rotors per lane vector (AVX2 ``ymm``: four doubles; eight, ``zmm``, measured slower).
 WIDTH = 4
@@ -225,26 +225,6 @@ def _ov_atan2(y, x):
 # --------------------------------------------------------------------------- selects
 
 
-def _select(pred: str, swap: bool):
-    @intrinsic
-    def op(typingctx, a, b):
-        if not (isinstance(a, Lanes) and isinstance(b, Lanes)):
-            return None
-
-        def codegen(context, builder, sig, args):
-            x, y = args
-            m = builder.fcmp_ordered(pred, y, x)
-            return builder.select(m, y, x) if not swap else builder.select(m, x, y)
-
-        return lanes(a, b), codegen
-
-    return op
-
-
-#: ``b if b > a else a`` per lane: the scalar ``if b > a: a = b`` (NaN in ``b`` is not taken).
-keep_greater = _select(">", False)
-
-
 def _where(pred: str, ordered: bool, doc: str):
     @intrinsic
     def op(typingctx, u, v, x, y):
@@ -286,22 +266,6 @@ def any_zero(typingctx, v):
     return nbt.boolean(v), codegen
 
 
-@intrinsic
-def clamp_unit(typingctx, s):
-    """The scalar ``if s > 1: s = 1 elif s < -1: s = -1`` per lane (NaN stays NaN)."""
-    if not isinstance(s, Lanes):
-        return None
-
-    def codegen(context, builder, sig, args):
-        one = _as_vec(context, builder, nbt.float64, ir.Constant(_D, 1.0))
-        mone = _as_vec(context, builder, nbt.float64, ir.Constant(_D, -1.0))
-        v = args[0]
-        low = builder.select(builder.fcmp_ordered("<", v, mone), mone, v)
-        return builder.select(builder.fcmp_ordered(">", v, one), one, low)
-
-    return lanes(s), codegen
-
-
 # --------------------------------------------------------------------------- in and out
 
 
@@ -330,6 +294,24 @@ def splat(typingctx, x):
         return _as_vec(context, builder, sig.args[0], args[0])
 
     return lanes(x), codegen
+
+
+@intrinsic
+def like(typingctx, x, ref):
+    """The scalar ``x`` as ``ref`` holds values: itself beside a float64, in every lane beside lanes
+    (so that both branches of a helper's scalar test give one type on lanes)."""
+    if not (_is_real(x) and (ref == nbt.float64 or isinstance(ref, Lanes))):
+        return None
+    if ref == nbt.float64:
+        def same(context, builder, sig, args):
+            return context.cast(builder, args[0], sig.args[0], nbt.float64)
+
+        return nbt.float64(x, ref), same
+
+    def codegen(context, builder, sig, args):
+        return _as_vec(context, builder, sig.args[0], args[0])
+
+    return lanes(x, ref), codegen
 
 
 @intrinsic

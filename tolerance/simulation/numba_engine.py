@@ -109,7 +109,8 @@ def _execute(q, U, T, Ti, dq, e_static, ks, mcols, limits, pts, gap_kind,
     gap indexes into ``out_*[mi, r]``, and with ``want_pose`` the pose components
     ``[E[2,3], E[2,1], −E[2,0]]`` into ``out_pose[mi, r]``."""
     # M = T + T·Δ(ε) (Eq. 11)
-    M = pose_with_error(T, end_frame_error(U, actual_errors(rows(e_static, ks), dq, r, rows(mcols, 0))), fm)
+    DQ = (dq[r, 0], dq[r, 1], dq[r, 2], dq[r, 3], dq[r, 4], dq[r, 5])
+    M = pose_with_error(T, end_frame_error(U, actual_errors(rows(e_static, ks), DQ, rows(mcols, 0))), fm)
     # E = tT⁻¹ · (T + ΔT)
     npts = pts.shape[0]
     # row 2 of E, which both gap kinds (and the pose) need

@@ -28,7 +28,7 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from . import kernel_cache
-from .lanes import fma
+from .lanes import fma, like
 
 __all__ = ["fma", "madd", "borrow", "IDENT", "ZERO6", "link_constants", "link", "mul",
            "mul_row", "load", "inverse", "exp_se3", "exp_terms", "vee", "rh_dot", "ik_sin_alpha", "ik_from", "ik",
@@ -284,13 +284,11 @@ def joint_link(qi, L):
     """Transform of the link with row ``L`` of :func:`link_table` at joint value ``qi``.
     Only a revolute link's θ varies with ``q``; every other cosine and sine is a per-link
     constant."""
-    d = L[2]
     if L[0] == 0:
         th = L[1] + qi
-        ct, st = math.cos(th), math.sin(th)
-    else:
-        ct, st = L[4], L[5]
-        d = d + qi
+        ct, st, d = math.cos(th), math.sin(th), like(L[2], qi)
+    else:  # (``like``: the constants as ``qi`` holds values, a float or lanes of one)
+        ct, st, d = like(L[4], qi), like(L[5], qi), L[2] + qi
     return link(ct, st, d, L[3], L[6], L[7], L[8], L[9])
 
 
@@ -365,11 +363,11 @@ def _axpy6(e, f, m):
 
 
 @njit(cache=True, fastmath=False, forceinline=True)
-def actual_errors(E, dq, r, M):
-    """The actual link errors ``e_i + dq[r, i]·m_i``: static errors ``E`` and the motion error
-    of joint ``i`` along its column ``m_i`` (rows ``M``)."""
-    return (_axpy6(E[0], dq[r, 0], M[0]), _axpy6(E[1], dq[r, 1], M[1]), _axpy6(E[2], dq[r, 2], M[2]),
-            _axpy6(E[3], dq[r, 3], M[3]), _axpy6(E[4], dq[r, 4], M[4]), _axpy6(E[5], dq[r, 5], M[5]))
+def actual_errors(E, DQ, M):
+    """The actual link errors ``e_i + DQ[i]·m_i``: static errors ``E`` and the motion error
+    ``DQ[i]`` of joint ``i`` (a 6-tuple) along its column ``m_i`` (rows ``M``)."""
+    return (_axpy6(E[0], DQ[0], M[0]), _axpy6(E[1], DQ[1], M[1]), _axpy6(E[2], DQ[2], M[2]),
+            _axpy6(E[3], DQ[3], M[3]), _axpy6(E[4], DQ[4], M[4]), _axpy6(E[5], DQ[5], M[5]))
 
 
 @njit(cache=True, fastmath=False, forceinline=True)

@@ -10,10 +10,11 @@ data-dependent branch run on lanes unchanged (numba compiles them once per type)
 the same for every rotor (the link constants, the measuring points, ``R_home``) stay
 scalars and are broadcast where they meet lanes. What differs from the scalar kernel:
 
-* **Branches that depend on a rotor's values are selects.** The IK clamp of ``sin α``
-  (:func:`~.lanes.clamp_unit`), the small-angle branch of ``H(e)`` (both paths are computed,
-  each lane takes its own; the discarded path may divide by zero, unchecked), the running
-  maximum of the gaps (:func:`~.lanes.keep_greater`).
+* **Branches that depend on a rotor's values are selects** (:func:`~.lanes.where_gt` …): the
+  IK clamp of ``sin α``, the small-angle branch of ``H(e)`` (both paths are computed, each
+  lane takes its own; the discarded path may divide by zero, unchecked), the running maximum
+  of the gaps. A branch on a per-link constant (a revolute or prismatic link) stays a branch:
+  the chain (:func:`~.numba_kernels.tails`) is the scalar kernel's own.
 * **Method I's Gaussian elimination** (:func:`_solve_lanes`): each lane's pivot choice, row
   swaps and zero-multiplier skips are selects; a zero pivot in any lane raises, as the
   scalar solver's division does.
@@ -39,8 +40,6 @@ from numba import njit
 from .lanes import (
     WIDTH,
     any_zero,
-    clamp_unit,
-    keep_greater,
     lane,
     load_row,
     splat,
@@ -52,6 +51,7 @@ from .lanes import (
     where_ne,
 )
 from .numba_kernels import (
+    actual_errors,
     ad_inv,
     axial_gap,
     distance_gap,
@@ -60,12 +60,12 @@ from .numba_kernels import (
     ik_from,
     ik_sin_alpha,
     inverse,
-    link,
     link_table,
     mul,
     mul_row,
     pose_with_error,
     rows,
+    tails,
     vee,
 )
 
@@ -108,8 +108,9 @@ def _mod4(rr, k):
 
 @njit(**_J)
 def _ik(T, ikc, Rh, fm):
-    """:func:`~.numba_kernels.ik` on lanes (its clamp as a select)."""
-    return ik_from(T, clamp_unit(ik_sin_alpha(T, Rh, fm)), ikc, Rh, fm)
+    """:func:`~.numba_kernels.ik` on lanes, its clamp of ``s`` to [−1, 1] as selects (NaN stays NaN)."""
+    s = ik_sin_alpha(T, Rh, fm)
+    return ik_from(T, where_gt(s, 1.0, 1.0, where_lt(s, -1.0, -1.0, s)), ikc, Rh, fm)
 
 
 @njit(**_J)
@@ -120,30 +121,6 @@ def _exp_se3(e0, e1, e2, w0, w1, w2, fm):
     s1 = where_lt(th2, 1e-16, 1.0 - th2 / 6.0, math.sin(th) / th)
     s2 = where_lt(th2, 1e-16, 0.5 - th2 / 24.0, (1.0 - math.cos(th)) / (th * th))
     return exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm)
-
-
-@njit(**_J)
-def _joint_link(qi, L):
-    """:func:`~.numba_kernels.joint_link` on lanes (the link's kind is the same in every lane)."""
-    if L[0] == 0:
-        th = L[1] + qi
-        ct, st, d = math.cos(th), math.sin(th), splat(L[2])
-    else:
-        ct, st, d = splat(L[4]), splat(L[5]), L[2] + qi
-    return link(ct, st, d, L[3], L[6], L[7], L[8], L[9])
-
-
-@njit(**_J)
-def _tails(q, links, fm):
-    """:func:`~.numba_kernels.tails` on lanes."""
-    eye = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-    U4 = mul(_joint_link(q[5], links[5]), eye, fm)
-    U3 = mul(_joint_link(q[4], links[4]), U4, fm)
-    U2 = mul(_joint_link(q[3], links[3]), U3, fm)
-    U1 = mul(_joint_link(q[2], links[2]), U2, fm)
-    U0 = mul(_joint_link(q[1], links[1]), U1, fm)
-    T = mul(_joint_link(q[0], links[0]), U0, fm)
-    return (U0, U1, U2, U3, U4, eye), T
 
 
 @njit(**_J)
@@ -174,11 +151,6 @@ def _sum(g, n):
     return s
 
 
-@njit(**_J)
-def _axpy6(e, f, m):
-    return (e[0] + f * m[0], e[1] + f * m[1], e[2] + f * m[2], e[3] + f * m[3], e[4] + f * m[4], e[5] + f * m[5])
-
-
 # --------------------------------------------------------------------------- one group of rotors
 
 
@@ -189,9 +161,7 @@ def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std
     npts = pts.shape[0]
     if npts < 2:  # the scalar kernel's σ (n − 1) or mean (n) divides by zero
         raise ZeroDivisionError("division by zero")
-    E = (_axpy6(ES[0], DQ[0], MC[0]), _axpy6(ES[1], DQ[1], MC[1]), _axpy6(ES[2], DQ[2], MC[2]),
-         _axpy6(ES[3], DQ[3], MC[3]), _axpy6(ES[4], DQ[4], MC[4]), _axpy6(ES[5], DQ[5], MC[5]))
-    M = pose_with_error(T, end_frame_error(U, E), fm)
+    M = pose_with_error(T, end_frame_error(U, actual_errors(ES, DQ, MC)), fm)
     E2 = mul_row(Ti[8], Ti[9], Ti[10], Ti[11], M, fm)
     e20, e21, e23 = E2[0], E2[1], E2[3]
     if gap_kind == 0:
@@ -210,7 +180,8 @@ def _execute(q, U, T, Ti, DQ, ES, MC, limits, pts, gap_kind, g, out_max, out_std
             out_pose[mi, r + k, 2] = lane(me20, k)
     mx = vload(g, 0)
     for j in range(1, npts):
-        mx = keep_greater(mx, vload(g, j))
+        gj = vload(g, j)
+        mx = where_gt(gj, mx, gj, mx)  # the scalar `if g[j] > mx: mx = g[j]`
     mean = _sum(g, npts) / float(npts)
     for j in range(npts):
         v = vload(g, j) - mean
@@ -299,10 +270,14 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
     links = link_table(nominal, slots, lc)
     n_modes = mode_kind.shape[0]
     ml = -lam
-    # stage 0, the uncompensated command q0, and ε_s at q0 (Eq. 12; unused when no mode compensates)
+    # stage 0, the uncompensated command q0, and ε_s at q0 (Eq. 12), which only compensation uses
     q0 = _ik(tTr, ikc, Rh, fm)
-    U0, T0 = _tails(q0, links, fm)
-    eps0 = end_frame_error(U0, Ek)
+    U0, T0 = tails(q0, links, fm)
+    if need_eps0:
+        eps0 = end_frame_error(U0, Ek)
+    else:
+        zero = splat(0.0)
+        eps0 = (zero, zero, zero, zero, zero, zero)
     # as the scalar kernel, one loop over the commands (stage 1 method I's, stage 1 + k method II's
     # iteration k) with one copy of the execution
     Tin, Tc, eps = tTr, T0, eps0
@@ -324,7 +299,7 @@ def _group(r, nl, tT, dq, nominal, slots, lc, mcols, e_known, e_static, ikc, Rh,
                 Tin = mul(Tin, _exp_se3(ml * rv[0], ml * rv[1], ml * rv[2], ml * rv[3], ml * rv[4], ml * rv[5],
                                         fm), fm)
                 q = _ik(Tin, ikc, Rh, fm)
-            U, T = _tails(q, links, fm)
+            U, T = tails(q, links, fm)
             if st >= 2:
                 Tc = T
                 if st - 1 < k_max:
