@@ -112,7 +112,16 @@ def test_parse_cluster_refuses_with_one_line(text, says):
     with pytest.raises(ClusterError) as e:
         parse_cluster(text)
     msg = str(e.value)
-    assert says in msg and "\n" not in msg and msg.startswith("--cluster:")
+    # named as a Python caller wrote it; the command line names --cluster (test_cli_cluster_errors…)
+    assert says in msg and "\n" not in msg and msg.startswith(f"cluster={text!r}: ")
+
+
+def test_cli_names_the_cluster_option(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", str(STUDY), "-o", str(tmp_path / "x"), "--cluster", "bogus"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith(
+        "tolerance run: error: argument --cluster: 'bogus': not a cluster; use ")
 
 
 def test_scheduler_file_form(tmp_path):
@@ -223,7 +232,7 @@ def pid_of(i):
     return os.getpid()
 
 
-@pytest.mark.parametrize("context", [None, "spawn"])
+@pytest.mark.parametrize("context", [None, pytest.param("spawn", marks=pytest.mark.slow)])  # spawn: slow, in .ci/run
 def test_local_backend_keeps_its_pool_while_open(context):
     """Inside `with`, the job lists of a run share one pool of the start method asked for (the
     allocation asks for spawn); outside, each list has its own, as before."""
@@ -291,9 +300,10 @@ def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
 
 
 def test_conflicting_options_are_one_line(client):
-    with pytest.raises(ClusterError, match="--workers 2 and --cluster"):
+    # from Python, the errors name the arguments as the caller wrote them
+    with pytest.raises(ClusterError, match="^workers=2: cannot be combined with a cluster"):
         run_study(STUDY, samples=RNG_BLOCK, seed=1, workers=2, cluster=client.scheduler.address)
-    with pytest.raises(ClusterError, match="--threads 4"):
+    with pytest.raises(ClusterError, match="^threads=4: applies to one process"):
         run_study(STUDY, samples=RNG_BLOCK, seed=1, threads=4, client=client)
 
 
@@ -316,6 +326,7 @@ class KillOnce(distributed.WorkerPlugin):
             os._exit(1)
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_worker_lost_mid_run_changes_nothing(own_client, paper_study, reference, tmp_path):
     marker = tmp_path / "killed"
     own_client.register_plugin(KillOnce(marker, "simulate_blocks-", 4))
@@ -349,6 +360,7 @@ def test_unreachable_cluster_is_one_line_before_any_work(tmp_path, monkeypatch, 
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_a_port_that_is_not_a_scheduler_is_one_line_not_a_hang(tmp_path, monkeypatch, capsys):
     """Something listens but never speaks Dask (a web server, the dashboard port): Dask's connect
     timeout leaves out the handshake, so the deadline is ours."""
@@ -380,6 +392,7 @@ def slow_summaries(done, task, first, last, *args):
     return out
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_interrupt_cancels_the_tasks(client, monkeypatch, tmp_path):
     import functools
 
@@ -470,6 +483,7 @@ def test_sensitivity_on_dask_is_bit_identical(client, monkeypatch):
     assert not _run_tasks(client, "dock_rows-")  # nothing left on the scheduler
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_sensitivity_worker_lost_mid_run_changes_nothing(own_client, tmp_path, monkeypatch):
     """A task carries its rows in the graph, so a task of a lost worker runs again elsewhere."""
     from tolerance.analysis.sensitivity import evaluate as evaluate_module
@@ -490,6 +504,7 @@ def test_sensitivity_worker_lost_mid_run_changes_nothing(own_client, tmp_path, m
             np.testing.assert_array_equal(got[m][o], ref[m][o], err_msg=f"{m} {o}")
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_cli_sensitivity_on_a_local_cluster(client, tmp_path, capsys):
     """`tolerance sensitivity --cluster local:2` end to end: the numbers of `--workers 1`; the backend recorded."""
     a, b = tmp_path / "one", tmp_path / "dask"
@@ -512,10 +527,10 @@ def test_cli_sensitivity_conflicting_options_are_one_line(client, tmp_path, caps
     common = ["sensitivity", str(SENS), "--samples", "16", "--no-progress", "--no-report", "-o", str(out)]
     assert main([*common, "--workers", "2", "--cluster", "local:2"]) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("error: --workers 2 and --cluster exclude each other")
+    assert err.count("\n") == 1 and err.startswith("error: --workers 2: cannot be combined with a cluster")
     assert main([*common, "--threads", "4", "--cluster", client.scheduler.address]) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("error: --threads 4 applies to one process")
+    assert err.count("\n") == 1 and err.startswith("error: --threads 4: applies to one process")
     assert "Traceback" not in err and not out.exists()
 
 
@@ -550,6 +565,7 @@ def test_tls_cluster_needs_certificates_and_then_gives_the_local_numbers(tmp_pat
     assert json.dumps(res.to_dict()["modes"]) == json.dumps(local.to_dict()["modes"])
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_a_cluster_started_by_hand_with_the_dask_cli(tmp_path):
     """docs/cluster.md's recipe end to end: `dask scheduler --scheduler-file`, `dask worker
     --scheduler-file --nworkers 2 --nthreads 1`, then `tolerance run --cluster FILE` and `--cluster

@@ -221,8 +221,8 @@ def test_5dof_study_end_to_end_through_the_cli(tmp_path, capsys):
     none, one = res["modes"]["none"]["max_gap_mm"]["mean"], res["modes"]["I"]["max_gap_mm"]["mean"]
     assert 0.0 < one < none < 0.08
     assert (out / "report.pdf").stat().st_size > 10_000
-    (out / "report.pdf").unlink()
-    assert main(["report", str(out)]) == 0 and (out / "report.pdf").is_file()
+    # re-rendered from the folder (as HTML: the PDF of this rig is the one above)
+    assert main(["report", str(out), "--html", "--no-pdf"]) == 0 and (out / "report.html").stat().st_size > 10_000
     sens = tmp_path / "sens"
     assert main(["sensitivity", str(STUDY5), "-o", str(sens), "--samples", "32", "--no-report", "--no-progress",
                  "-q"]) == 0
@@ -236,8 +236,8 @@ def test_numba_is_refused_in_one_line_and_auto_falls_back(tmp_path, capsys, stud
                  "--no-progress", "--no-report"])
     err = capsys.readouterr().err
     assert code == 1
-    assert err == ("error: engine numba cannot run this study: rig 'zhou2022-5dof' has no closed-form inverse "
-                   "kinematics; use --engine numpy or auto\n")
+    assert err == ("error: --engine numba: cannot run this study: rig 'zhou2022-5dof' has no closed-form inverse "
+                   "kinematics; use numpy or auto\n")
 
 
 def test_numpy_results_do_not_depend_on_the_chunk_size(study5):

@@ -251,6 +251,7 @@ def one_process(small_run):
     return tolerance.run_allocation(p, workers=1)
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_the_same_in_worker_processes(small_run, one_process):
     """The CLI computed the trade-off points and the verification's two blocks in worker processes
     (its default: the machine's cores); one process gives the same numbers, bit for bit."""
@@ -264,6 +265,7 @@ def test_the_same_in_worker_processes(small_run, one_process):
     assert _numbers(one_process.to_dict()) == _numbers(a)
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_the_same_on_a_dask_cluster(small_run, one_process, tmp_path):
     """`tolerance allocate --cluster local:2` end to end: the trade-off points and the verification's
     blocks as tasks of a local Dask cluster (whose workers run OpenBLAS on one thread, as Dask's
@@ -283,7 +285,7 @@ def test_the_same_on_a_dask_cluster(small_run, one_process, tmp_path):
 
 @pytest.mark.parametrize("cluster, workers, says", [
     ("tcp://127.0.0.1:1", None, "no Dask scheduler answered"),
-    ("local:2", "2", "--workers 2 and --cluster exclude each other"),
+    ("local:2", "2", "--workers 2: cannot be combined with a cluster"),
 ])
 def test_cluster_errors_are_one_line_before_any_work(small_run, tmp_path, monkeypatch, capsys, cluster, workers,
                                                      says):

@@ -78,7 +78,7 @@ def test_resolved_folder_reruns_to_the_same_numbers(runs, tmp_path):
     ("rig.drives.alpha.precision_arcsec=-1", "rig.drives[3].precision_arcsec", "must be ≥ 0"),
     ("compensation.modes=[none, I]", "compensation.modes", "must be an array"),
     ("study.samples.x=1", None, "is a value, not a table"),
-    ("kappa", None, "must be KEY=VALUE"),
+    ("=1", None, "the key before '=' is empty"),
 ])
 def test_bad_set_is_one_line_naming_the_option(text, field, rule, tmp_path, capsys):
     assert main(["run", str(STUDY_FILE), "-o", str(tmp_path / "x"), "--set", text, *RUN]) == 1
@@ -119,7 +119,7 @@ def test_set_study_values_through_the_api():
     assert (s.samples, s.histogram_bins, s.scenario.circle.n_points) == (2000, 40, 8)
     assert s.overrides == ("study.samples=2000", "report.histogram_bins=40", "scenario.measuring_circle.points=8")
     assert s.rig_raw is None
-    with pytest.raises(StudyFileError, match=r"^--set errors\.static_scale=-1: errors\.static_scale: must be ≥ 0"):
+    with pytest.raises(StudyFileError, match=r'^overrides item "errors\.static_scale=-1": errors\.static_scale: must be ≥ 0'):
         load_study(STUDY_FILE, ["errors.static_scale=-1"])
 
 
@@ -143,3 +143,47 @@ def test_set_of_a_value_the_sensitivity_design_draws_is_refused(tmp_path, capsys
                  "--set", "rig.links.Z.static_errors.da_mm=5.0"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Z.da is an input of the sensitivity design" in err and not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["--set", "compensation.kappa", "0.9"], ["--set", "kappa"],
+                                  ["--set", "compensation.kappa", "=", "0.9"]])
+def test_set_without_equals_is_a_usage_error_that_says_how(argv, tmp_path, capsys):
+    """`--set K V` (a space for the '='): argparse alone would say `unrecognized arguments: 0.9`."""
+    with pytest.raises(SystemExit) as e:
+        main(["run", str(STUDY_FILE), "-o", str(tmp_path / "x"), *argv, *RUN])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("tolerance run: error: argument --set: write KEY=VALUE as one argument"), err
+    assert "--set compensation.kappa=0.9" in last and f"got {argv[1]!r}" in last, err
+    assert "unrecognized" not in err and not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("overrides, label, says", [
+    (["compensation.kapa=0.9"], 'overrides item "compensation.kapa=0.9": compensation.kapa', "unknown key"),
+    (["compensation.kappa=-1"], 'overrides item "compensation.kappa=-1": compensation.kappa', "must be > 0"),
+    (["rig.links.Q.a_mm=1"], 'overrides item "rig.links.Q.a_mm=1"', 'no item with joint or name "Q"'),
+    (["kappa"], 'overrides item "kappa"', "must be KEY=VALUE"),
+    ("compensation.kappa=0.9", 'overrides item "compensation.kappa=0.9"', "a list of"),
+])
+def test_python_overrides_are_named_as_the_caller_wrote_them(overrides, label, says):
+    """From Python there is no --set: an error names the item of the overrides argument."""
+    with pytest.raises(StudyFileError) as e:
+        load_study(STUDY_FILE, overrides=overrides)
+    assert str(e.value).startswith(label + ": "), str(e.value)
+    assert says in str(e.value) and "--set" not in str(e.value)
+
+
+def test_python_arguments_are_named_as_the_caller_wrote_them():
+    from tolerance.analysis.accuracy import run_study
+    from tolerance.errors import ArgumentError
+
+    with pytest.raises(ArgumentError, match=r"^samples=1: must be a whole number ≥ 2") as e:
+        run_study(STUDY_FILE, samples=1)
+    assert (e.value.argument, e.value.value) == ("samples", 1) and "study.samples" not in str(e.value)
+    with pytest.raises(ArgumentError, match=r"^seed=-1: "):
+        run_study(STUDY_FILE, samples=100, seed=-1)
+    with pytest.raises(ArgumentError, match=r"^cluster='bogus': not a cluster"):
+        run_study(STUDY_FILE, samples=100, cluster="bogus")
+    # and the command line names its options for the same errors
+    assert e.value.as_option("--samples") == "--samples 1: " + e.value.reason

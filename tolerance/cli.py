@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import ToleranceError
+from .errors import ArgumentError, ToleranceError
 from .quantities import check_seed
 
 __all__ = ["main"]
@@ -113,8 +113,8 @@ def _cluster(text: str):
 
     try:
         return parse_cluster(text)
-    except ToleranceError as exc:
-        raise argparse.ArgumentTypeError(str(exc).removeprefix("--cluster: ")) from None
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(f"{_shown(exc.value)}: {exc.reason}") from None
 
 
 def _rates(text: str) -> tuple[float, ...]:
@@ -142,8 +142,18 @@ def _memory_option(parser) -> None:
                         help="refuse a run that would need more memory, e.g. 8G (default: 80 %% of the available memory)")
 
 
+def _key_value(text: str) -> str:
+    """One ``--set`` argument: ``KEY=VALUE`` as one word (``--set compensation.kappa 0.9`` would
+    leave ``0.9`` to argparse as an unrecognised argument, with no hint)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(
+            f"write KEY=VALUE as one argument, without spaces around '=' "
+            f"(e.g. --set compensation.kappa=0.9); got {_shown(text)}")
+    return text
+
+
 def _set_option(parser) -> None:
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", type=_key_value,
                         help="change a study value (compensation.kappa=0.8) or, after rig., a value of its rig "
                              "(rig.links.Z.static_errors.da_mm=0.02; in a sensitivity study, not one of its inputs); repeatable; the value is TOML "
                              "(docs/study-files.md#set)")
@@ -151,9 +161,10 @@ def _set_option(parser) -> None:
 
 def _load_study(args):
     """The study file of a command, with its --set overrides applied and validated."""
+    from .study.overrides import SET_OPTION, parse_overrides
     from .study.study_file import load_study
 
-    return load_study(args.study, overrides=args.set)
+    return load_study(args.study, overrides=parse_overrides(args.set, option=SET_OPTION))
 
 
 def _output_options(parser, *, quiet_help: str, bars: str = "the progress bar") -> None:
@@ -393,10 +404,11 @@ def _parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser(
         "report", help="render the PDF report of a results folder",
-        description="Re-render the report of a results folder of 'tolerance run', 'tolerance sensitivity' or "
-                    "'tolerance validate' from its saved results (nothing is recomputed).",
+        description="Re-render the report of a results folder of 'tolerance run', 'tolerance sensitivity', "
+                    "'tolerance validate', 'tolerance allocate' or 'tolerance diff' from its saved results "
+                    "(nothing is recomputed).",
     )
-    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run', 'tolerance sensitivity' or 'tolerance validate'")
+    rp.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="results folder of 'tolerance run', 'sensitivity', 'validate', 'allocate' or 'diff'")
     rp.add_argument("--html", action="store_true", help="also write report.html (figures in figures/)")
     rp.add_argument("--no-pdf", dest="pdf", action="store_false", help="skip the PDF (with --html: HTML only)")
     rp.add_argument("--sensitivity", type=Path, metavar="SENS_DIR",
@@ -669,19 +681,26 @@ def _set_named(args, exc: BaseException) -> BaseException:
 
     if not (isinstance(exc, StudyFileError) and getattr(args, "set", None) and exc.path == str(args.study)):
         return exc
-    from .study.overrides import attribute, parse_overrides
+    from .study.overrides import SET_OPTION, attribute, parse_overrides
 
     try:
-        fields = {o.text: o.field for o in parse_overrides(args.set) if o.file == "study"}
+        fields = {o.label: o.field for o in parse_overrides(args.set, option=SET_OPTION) if o.file == "study"}
     except StudyFileError:
         return exc
     return attribute(exc, fields, note=False)
 
 
+#: The command-line option of each keyword argument that an :class:`ArgumentError` can name.
+_OPTIONS = {"samples": "--samples", "seed": "--seed", "cluster": "--cluster", "workers": "--workers",
+            "threads": "--threads", "engine": "--engine", "chunk_size": "--chunk-size"}
+
+
 def _one_line(exc: BaseException) -> str:
-    """An exception as one line: the tool's own messages as they are, anything else with its
-    type, a hint to --debug, and no raw control characters."""
-    if isinstance(exc, ToleranceError):
+    """An exception as one line: the tool's own messages as they are (a bad argument named by its
+    option), anything else with its type, a hint to --debug, and no raw control characters."""
+    if isinstance(exc, ArgumentError) and exc.argument in _OPTIONS:
+        text = exc.as_option(_OPTIONS[exc.argument])
+    elif isinstance(exc, ToleranceError):
         text = str(exc)
     elif isinstance(exc, MemoryError):
         text = ("out of memory; use fewer rotors (--samples), a smaller --chunk-size or fewer --workers "

@@ -7,13 +7,29 @@ exits with status 1. The file-specific classes also inherit :class:`ValueError`.
 
 from __future__ import annotations
 
-__all__ = ["ToleranceError", "StudyFileError", "DataFileError", "OutputExistsError", "OutputError", "ReportError",
+__all__ = ["ToleranceError", "ArgumentError", "StudyFileError", "DataFileError", "OutputExistsError", "OutputError", "ReportError",
            "AllocationError", "InfeasibleRequirementError", "InverseKinematicsError", "PairingError",
-           "ClusterError"]
+           "ClusterError", "ClusterArgumentError"]
 
 
 class ToleranceError(Exception):
     """Base class of the errors ``tolerance`` reports to its users."""
+
+
+class ArgumentError(ToleranceError, ValueError):
+    """A bad argument of a Python function, named as a Python caller wrote it:
+    ``samples=1: must be ≥ 2 …``. ``argument`` is the keyword, ``value`` what was given and
+    ``reason`` the rule; the command line names its own option instead (``--samples 1: …``)."""
+
+    def __init__(self, argument: str, value, reason: str):
+        self.argument = argument
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{argument}={value!r}: {reason}")
+
+    def as_option(self, option: str) -> str:
+        """The message as the command line says it, after its ``option`` (``--samples 1: …``)."""
+        return f"{option} {self.value}: {self.reason}"
 
 
 class StudyFileError(ToleranceError, ValueError):
@@ -82,3 +98,8 @@ class ClusterError(ToleranceError, ValueError):
     """A ``--cluster`` value that is not one of the allowed forms, a Dask cluster that cannot
     be started or reached (reported before any work), or one lost during a run
     (:mod:`tolerance.simulation.backends`, docs/cluster.md)."""
+
+
+class ClusterArgumentError(ClusterError, ArgumentError):
+    """A ``cluster=`` (``--cluster``), ``workers=`` or ``threads=`` value that a Dask cluster
+    cannot take: both a :class:`ClusterError` and an :class:`ArgumentError`."""

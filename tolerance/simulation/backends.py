@@ -44,7 +44,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ClusterError
+from ..errors import ClusterArgumentError, ClusterError
 from . import cancel
 from .engines import resolve_threads
 
@@ -236,35 +236,36 @@ def parse_cluster(value) -> ClusterSpec:
     if isinstance(value, ClusterSpec):
         return value
     text = str(value).strip()
-    shown = repr(text[:60]) + ("…" if len(text) > 60 else "")
+
+    def bad(reason: str) -> ClusterArgumentError:
+        return ClusterArgumentError("cluster", text[:60] + ("…" if len(text) > 60 else ""), reason)
+
     if text == "local":
         return ClusterSpec(text, "local")
     if text.startswith("local:"):
         n = text[len("local:"):].replace("_", "")
         if not n.isdigit() or not 1 <= int(n) <= MAX_LOCAL_WORKERS:
-            raise ClusterError(f"--cluster: {shown}: local:N needs N a whole number 1 … {MAX_LOCAL_WORKERS}")
+            raise bad(f"local:N needs N a whole number 1 … {MAX_LOCAL_WORKERS}")
         return ClusterSpec(text, "local", n_workers=int(n))
     if "://" in text:
         from urllib.parse import urlsplit
 
         scheme = text.split("://", 1)[0].lower()
         if scheme not in ("tcp", "tls"):
-            raise ClusterError(f"--cluster: {shown}: the scheduler address must be tcp://HOST:PORT or "
-                               f"tls://HOST:PORT (got the scheme {scheme!r})")
+            raise bad(f"the scheduler address must be tcp://HOST:PORT or tls://HOST:PORT (got the scheme {scheme!r})")
         try:
             parts = urlsplit(text)
             port = parts.port
         except ValueError:
             port, parts = None, None
         if parts is None or not parts.hostname or port is None or parts.path not in ("", "/") or parts.query:
-            raise ClusterError(f"--cluster: {shown}: the scheduler address must be {scheme}://HOST:PORT, e.g. "
-                               f"{scheme}://127.0.0.1:8786")
+            raise bad(f"the scheduler address must be {scheme}://HOST:PORT, e.g. {scheme}://127.0.0.1:8786")
         return ClusterSpec(text, "address", address=text.rstrip("/"))
     path = Path(text).expanduser()
     if text and path.is_file():
         return ClusterSpec(text, "scheduler_file", path=str(path))
     why = "no such scheduler file" if text and (text.endswith(".json") or os.sep in text) else "not a cluster"
-    raise ClusterError(f"--cluster: {shown}: {why}; use {CLUSTER_FORMS}")
+    raise bad(f"{why}; use {CLUSTER_FORMS}")
 
 
 class DaskBackend(Backend):
@@ -300,8 +301,8 @@ class DaskBackend(Backend):
         """1: every Dask worker thread runs one task on the single-threaded kernel (more threads per
         worker are ``dask worker --nthreads``); numba's parallel kernel is not started from them."""
         if threads is not None and int(threads) != 1:
-            raise ClusterError(f"--threads {threads} applies to one process; on a Dask cluster every task runs one "
-                               "thread (give the workers more with `dask worker --nthreads`)")
+            raise ClusterArgumentError("threads", threads, "applies to one process; on a Dask cluster every task "
+                                       "runs one thread (give the workers more with `dask worker --nthreads`)")
         return 1
 
     def _shared(self, jobs: list[tuple]) -> list[tuple]:
@@ -444,8 +445,8 @@ def open_backend(*, workers: int = 1, cluster=None, client=None, connect_timeout
     if cluster is None:
         return LocalBackend(workers, mp_context=mp_context)
     if int(workers) != 1:
-        raise ClusterError(f"--workers {workers} and --cluster exclude each other: on a cluster the workers are its "
-                           "Dask workers (local:N starts N)")
+        raise ClusterArgumentError("workers", workers, "cannot be combined with a cluster: on a cluster the "
+                                   "workers are its Dask workers (local:N starts N)")
     timeout = CONNECT_TIMEOUT if connect_timeout is None else float(connect_timeout)
     if hasattr(cluster, "scheduler_address"):  # a running dask cluster object
         return _connect(cluster.scheduler_address, timeout, spec=None, what=f"cluster {cluster.scheduler_address}")
@@ -462,12 +463,12 @@ def _scheduler_file_address(path: str) -> str:
     try:
         info = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ClusterError(f"--cluster: {path}: not a readable scheduler file ({exc}); `dask scheduler "
-                           "--scheduler-file FILE` writes one") from None
+        raise ClusterArgumentError("cluster", path, f"not a readable scheduler file ({exc}); `dask scheduler "
+                                   "--scheduler-file FILE` writes one") from None
     address = info.get("address") if isinstance(info, dict) else None
     if not isinstance(address, str) or "://" not in address:
-        raise ClusterError(f"--cluster: {path}: a scheduler file holds {{\"address\": \"tcp://HOST:PORT\", …}}; "
-                           "this one has no address")
+        raise ClusterArgumentError("cluster", path, "a scheduler file holds {\"address\": \"tcp://HOST:PORT\", …}; "
+                                   "this one has no address")
     return address
 
 
@@ -475,7 +476,7 @@ def _import_distributed():
     try:
         import distributed
     except ImportError:
-        raise ClusterError("--cluster needs dask.distributed: pip install \"dask[distributed]\"") from None
+        raise ClusterError("a Dask cluster needs dask.distributed: pip install \"dask[distributed]\"") from None
     return distributed
 
 
@@ -569,7 +570,7 @@ def _start_local(spec: ClusterSpec, timeout: float) -> DaskBackend:
                                                dashboard_address=None, silence_logs=logging.CRITICAL,
                                                preload=[__name__])
     except Exception as exc:  # a cluster that cannot start is one line, like one that cannot be reached
-        raise ClusterError(f"--cluster {spec.text}: could not start a local Dask cluster "
+        raise ClusterError(f"cluster {spec.text}: could not start a local Dask cluster "
                            f"({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     try:
         client = distributed.Client(cluster, timeout=max(timeout, 30.0), set_as_default=False)

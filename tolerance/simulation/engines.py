@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-from ..errors import ToleranceError
+from ..errors import ArgumentError, ToleranceError
 from ..model.ik_zhou2022 import ZHOU2022
 from ..model.rig import Rig
 from ..model.scenario import ModelOptions
@@ -34,7 +34,7 @@ def select_engine(options: ModelOptions, engine: str, rig: Rig | None = None):
     why = numba_supports(rig, options)
     if why is not None:
         if engine == "numba":
-            raise ToleranceError(f"engine numba cannot run this study: {why}; use --engine numpy or auto")
+            raise ArgumentError("engine", "numba", f"cannot run this study: {why}; use numpy or auto")
         return simulate_dockings, "numpy"
     from .compiled import simulate_dockings_numba
 

@@ -11,7 +11,8 @@ as a bare string if it is not one (``--set study.title=My run``).
 
 Overrides are applied to the parsed TOML document before it is validated, so the
 schema checks them exactly as it checks a file; an error on an overridden value names
-the ``--set`` option (:func:`attribute`). This module also flattens a document into the
+the override as its caller wrote it (:func:`attribute`): ``--set KEY=VALUE`` on the command
+line, ``overrides item "KEY=VALUE"`` from Python. This module also flattens a document into the
 same dotted keys (:func:`flatten`), so that a list of changes can be pasted back as
 ``--set`` options.
 """
@@ -27,7 +28,7 @@ from ..errors import StudyFileError
 from .schema import printable
 
 __all__ = ["Override", "parse_override", "parse_overrides", "apply_overrides", "attribute", "flatten",
-           "RIG_PREFIX"]
+           "label_of", "RIG_PREFIX", "SET_OPTION"]
 
 #: Keys under this prefix address the rig file the study names.
 RIG_PREFIX = "rig"
@@ -44,6 +45,8 @@ class Override:
     file: str  #: ``"study"`` or ``"rig"``
     path: tuple  #: path in that file's document: names (str) and indexes (int); names of items unresolved
     value: object  #: the parsed TOML value
+    #: how errors name it: ``--set compensation.kappa=0.8`` or ``overrides item "compensation.kappa=0.8"``
+    label: str = ""
 
     @property
     def key(self) -> str:
@@ -55,8 +58,19 @@ class Override:
         return _show_path(self.path)
 
 
-def _error(text: str, message: str) -> StudyFileError:
-    return StudyFileError(f"--set {printable(text, 120)}", None, message)
+#: The command line's name of an override (``parse_override(text, option=SET_OPTION)``).
+SET_OPTION = "--set"
+
+
+def label_of(text: str, option: str | None = None) -> str:
+    """How an error names the override ``text``: after its command-line ``option``
+    (``--set compensation.kappa=0.8``), or, given from Python (``option`` None), as an item of
+    the ``overrides`` argument."""
+    return f"{option} {printable(text, 120)}" if option else f'overrides item "{printable(text, 120)}"'
+
+
+def _error(label: str, message: str) -> StudyFileError:
+    return StudyFileError(label, None, message)
 
 
 def _parse_value(text: str):
@@ -67,18 +81,24 @@ def _parse_value(text: str):
         return text
 
 
-def parse_override(text: str) -> Override:
-    """``KEY=VALUE`` → :class:`Override`; a malformed key is a one-line StudyFileError naming it."""
+def parse_override(text, option: str | None = None) -> Override:
+    """``KEY=VALUE`` → :class:`Override`; a malformed key is a one-line StudyFileError naming it
+    (:func:`label_of` with ``option``). An :class:`Override` is returned as it is."""
+    if isinstance(text, Override):
+        return text
+    if not isinstance(text, str):
+        raise _error(f"overrides item {text!r}"[:140], f"must be a string KEY=VALUE; got a {type(text).__name__}")
+    label = label_of(text, option)
     if "=" not in text:
-        raise _error(text, "must be KEY=VALUE, e.g. compensation.kappa=0.8 (docs/study-files.md#set)")
+        raise _error(label, "must be KEY=VALUE, e.g. compensation.kappa=0.8 (docs/study-files.md#set)")
     key, raw = (part.strip() for part in text.split("=", 1))
     if not key:
-        raise _error(text, "the key before '=' is empty; give a dotted key, e.g. study.samples=20000")
+        raise _error(label, "the key before '=' is empty; give a dotted key, e.g. study.samples=20000")
     path: list = []
     for seg in key.split("."):
         m = _SEGMENT.match(seg)
         if not m:
-            raise _error(text, f'key segment "{printable(seg)}" must be a name of letters, digits, _ or -, '
+            raise _error(label, f'key segment "{printable(seg)}" must be a name of letters, digits, _ or -, '
                                "optionally followed by [index] (e.g. rig.links[0].a_mm)")
         path.append(m.group(1))
         path += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
@@ -86,20 +106,25 @@ def parse_override(text: str) -> Override:
     if path[0] == RIG_PREFIX:
         file, path = "rig", path[1:]
         if not path or not isinstance(path[0], str):
-            raise _error(text, "give a key of the rig file after rig., e.g. rig.links.Z.static_errors.da_mm=0.02 "
+            raise _error(label, "give a key of the rig file after rig., e.g. rig.links.Z.static_errors.da_mm=0.02 "
                                "(to change which rig the study uses, set study.rig)")
-    return Override(text=text, file=file, path=tuple(path), value=_parse_value(raw))
+    return Override(text=text, file=file, path=tuple(path), value=_parse_value(raw), label=label)
 
 
-def parse_overrides(texts) -> tuple[Override, ...]:
-    return tuple(parse_override(t) for t in (texts or ()))
+def parse_overrides(texts, option: str | None = None) -> tuple[Override, ...]:
+    """Every item of ``texts`` (``KEY=VALUE`` strings or :class:`Override`) as an Override; a
+    single string is refused (a Python caller meant a list of one)."""
+    if isinstance(texts, str):
+        raise _error(label_of(texts, option), 'overrides is a list of "KEY=VALUE" strings; got one string '
+                                               '(write overrides=["KEY=VALUE"])')
+    return tuple(parse_override(t, option) for t in (texts or ()))
 
 
-def _item(node: list, part, text: str, where: str) -> int:
+def _item(node: list, part, label: str, where: str) -> int:
     """Index of the item ``part`` (an index, or a joint/name) of array ``node``."""
     if isinstance(part, int):
         if part >= len(node):
-            raise _error(text, f"{where} has {len(node)} item{'s' if len(node) != 1 else ''} "
+            raise _error(label, f"{where} has {len(node)} item{'s' if len(node) != 1 else ''} "
                                f"(indexes 0..{len(node) - 1}); got [{part}]")
         return part
     for key in _ID_KEYS:
@@ -108,7 +133,7 @@ def _item(node: list, part, text: str, where: str) -> int:
             return hits[0]
     names = [str(next((x[k] for k in _ID_KEYS if k in x), f"[{i}]")) for i, x in enumerate(node) if isinstance(x, dict)]
     known = f" (items: {printable(', '.join(names), 200)})" if names else ""
-    raise _error(text, f'{where} has no item with joint or name "{printable(part)}"{known}; '
+    raise _error(label, f'{where} has no item with joint or name "{printable(part)}"{known}; '
                        f"address an item by its index, e.g. {where}[0]")
 
 
@@ -120,7 +145,7 @@ def _show_path(path) -> str:
 
 
 def apply_overrides(doc: dict, overrides, prefix: str = "") -> tuple[dict, dict]:
-    """A deep copy of ``doc`` with every override set; returns (document, {override text: field path}).
+    """A deep copy of ``doc`` with every override set; returns (document, {override label: field path}).
 
     The field path is the override's path as the schema's errors name it (items by
     index, ``links[0].a_mm``), for :func:`attribute`. Intermediate tables that are absent
@@ -135,7 +160,7 @@ def apply_overrides(doc: dict, overrides, prefix: str = "") -> tuple[dict, dict]
             last = depth == len(ov.path) - 1
             where = (prefix + _show_path(resolved)) or "the file"
             if isinstance(node, list):
-                i = _item(node, part, ov.text, where)
+                i = _item(node, part, ov.label, where)
                 resolved.append(i)
                 if last:
                     node[i] = copy.deepcopy(ov.value)
@@ -143,9 +168,9 @@ def apply_overrides(doc: dict, overrides, prefix: str = "") -> tuple[dict, dict]
                     node = node[i]
                 continue
             if not isinstance(node, dict):
-                raise _error(ov.text, f"{where} is a value, not a table; it has no key {printable(part)}")
+                raise _error(ov.label, f"{where} is a value, not a table; it has no key {printable(part)}")
             if isinstance(part, int):
-                raise _error(ov.text, f"{where} is a table, not an array; it has no item [{part}]")
+                raise _error(ov.label, f"{where} is a table, not an array; it has no item [{part}]")
             resolved.append(part)
             if last:
                 node[part] = copy.deepcopy(ov.value)
@@ -153,30 +178,30 @@ def apply_overrides(doc: dict, overrides, prefix: str = "") -> tuple[dict, dict]
                 if part not in node:
                     nxt = ov.path[depth + 1]
                     if isinstance(nxt, int):
-                        raise _error(ov.text, f"{prefix + _show_path(resolved)} is not in the file; set the whole "
+                        raise _error(ov.label, f"{prefix + _show_path(resolved)} is not in the file; set the whole "
                                               "array instead")
                     node[part] = {}
                 node = node[part]
-        fields[ov.text] = prefix + _show_path(resolved)
+        fields[ov.label] = prefix + _show_path(resolved)
     return doc, fields
 
 
 def attribute(exc: StudyFileError, fields: dict, prefix: str = "", others=(), note: bool = True) -> StudyFileError:
-    """``exc`` (an error in a document changed by overrides) as an error of the ``--set`` option
-    whose value it is about, if it is about one: the field is the override's key, lies inside
+    """``exc`` (an error in a document changed by overrides) as an error of the override (by its
+    label, :func:`label_of`) whose value it is about, if it is about one: the field is the override's key, lies inside
     it, or holds it (``sensitivity.inputs[0]`` for ``sensitivity.inputs[0].tolerance_um``).
     ``prefix`` is put before the error's field (``"rig."`` for an error of the rig file). An
-    error about another value says (if ``note``) that the file was changed by ``--set`` (these
-    and ``others``, overrides of another file that may have caused it)."""
+    error about another value says (if ``note``) that the file was changed by these overrides
+    (and ``others``, the labels of overrides of another file that may have caused it)."""
     field = prefix + exc.field if exc.field else ""
-    for text, path in reversed(list(fields.items())):  # the last --set of a key wins, as it was applied last
+    for label, path in reversed(list(fields.items())):  # the last override of a key wins, as it was applied last
         inside = field == path or field.startswith((path + ".", path + "["))
         holds = bool(field) and path.startswith((field + ".", field + "["))
         if inside or holds:
-            return StudyFileError(f"--set {printable(text, 120)}", field or None, exc.reason)
+            return StudyFileError(label, field or None, exc.reason)
     if not note or (not fields and not others):
         return exc
-    given = printable(" ".join(f"--set {t}" for t in [*fields, *others]), 200)
+    given = printable(" ".join([*fields, *others]), 200)
     return StudyFileError(exc.path, exc.field, f"{exc.reason} (with {given})")
 
 

@@ -202,9 +202,9 @@ def load_rig(path) -> Rig:
 
 
 def load_rig_document(path, overrides=()) -> tuple[Rig, dict | None]:
-    """Read a rig file, apply ``--set rig.…`` overrides (:mod:`tolerance.study.overrides`) and
-    validate it; returns the rig and, if there were overrides, the changed document (else None).
-    An error on an overridden value names its ``--set`` option."""
+    """Read a rig file, apply ``rig.…`` overrides (:class:`~tolerance.study.overrides.Override`)
+    and validate it; returns the rig and, if there were overrides, the changed document (else
+    None). An error on an overridden value names that override (its label)."""
     path = Path(path)
     raw = schema.read_toml(path)
     if not overrides:

@@ -11,7 +11,7 @@ import copy
 import secrets
 from dataclasses import dataclass, field, replace
 
-from ..errors import StudyFileError
+from ..errors import ArgumentError
 from ..model.compensation import Compensation, Mode
 from ..model.rig import Rig
 from ..model.scenario import ModelOptions, Scenario
@@ -170,14 +170,13 @@ class Study:
         """A copy with ``samples`` (a number, or ``"auto"``) and/or ``seed`` replaced (command-line overrides)."""
         whole = isinstance(samples, int) and not isinstance(samples, bool)
         if samples is not None and samples != AUTO and not (whole and 2 <= samples <= MAX_SAMPLES):
-            raise StudyFileError(self.path or "<study>", "study.samples",
-                                 f"must be ≥ 2 and ≤ {MAX_SAMPLES:_} (statistics need two rotors), or \"{AUTO}\"; "
-                                 f"got {samples!r}")
+            raise ArgumentError("samples", samples, f"must be a whole number ≥ 2 and ≤ {MAX_SAMPLES:_} (statistics "
+                                f"need two rotors), or \"{AUTO}\"")
         if seed is not None:
             try:
                 check_seed(seed)
             except ValueError as exc:
-                raise StudyFileError(self.path or "<study>", "study.seed", str(exc)) from None
+                raise ArgumentError("seed", seed, str(exc)) from None
         return replace(
             self,
             samples=self.samples if samples is None else samples if samples == AUTO else int(samples),

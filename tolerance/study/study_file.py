@@ -302,9 +302,11 @@ class _StudyFile(Strict):
 def load_study(path, overrides=()) -> Study:
     """Read and validate a study file.
 
-    ``overrides`` are ``--set KEY=VALUE`` strings (:mod:`tolerance.study.overrides`): each is
-    applied to the study file's document (or, as ``rig.KEY=VALUE``, to its rig file's)
-    before validation, and an error on an overridden value names its ``--set`` option.
+    ``overrides`` is a list of ``KEY=VALUE`` strings, as ``--set`` takes them
+    (:mod:`tolerance.study.overrides`): each is applied to the study file's document (or, as
+    ``rig.KEY=VALUE``, to its rig file's) before validation, and an error on an overridden
+    value names that item (``overrides item "KEY=VALUE"``; the command line passes
+    :class:`~tolerance.study.overrides.Override` objects that name their ``--set`` option).
     """
     path = Path(path)
     raw = schema.read_toml(path)
@@ -317,7 +319,7 @@ def load_study(path, overrides=()) -> Study:
     except StudyFileError as exc:
         if exc.path != str(path):
             raise
-        raise attribute(_hint(exc), fields, others=[o.text for o in rig_overrides]) from None
+        raise attribute(_hint(exc), fields, others=[o.label for o in rig_overrides]) from None
     return replace(study, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
                    overrides=tuple(o.text for o in parsed))
 

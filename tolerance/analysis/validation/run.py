@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import DataFileError, StudyFileError, ToleranceError
+from ...errors import ArgumentError, DataFileError, StudyFileError
 from ...study.measurements import Measurements, load_measurements
 from ...study.spec import Study
 from ...study.study_file import load_study
@@ -56,8 +56,10 @@ def run_validation(study, measurements, *, simulation: Simulation | None = None,
         if name != study.name:
             raise DataFileError(f"{simulation.source}: the simulation is of study {name!r}, not {study.name!r}")
         if samples is not None or seed is not None:
-            raise ToleranceError("--samples and --seed set up a simulation run now; they cannot be combined with "
-                                 "--simulation (whose rotors and seed are fixed)")
+            given = "samples" if samples is not None else "seed"
+            raise ArgumentError(given, samples if samples is not None else seed,
+                                "sets up a simulation run now; it cannot be combined with a given simulation "
+                                "(whose rotors and seed are fixed)")
         check_same_model(simulation, study)
         sim = simulation
     else:
