@@ -17,6 +17,18 @@ os.environ["TOLERANCE_KERNEL_CACHE"] = tempfile.mkdtemp(prefix="tolerance-kernel
 os.environ.setdefault("TOLERANCE_AOT", "0")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_report_header(config):
+    """Say once whether weasyprint has HarfBuzz-subset (Debian: libharfbuzz-subset0), instead of the
+    DeprecationWarning it would give in every PDF test (filtered in pyproject.toml): without it the
+    PDFs render the same, with slower font subsetting. .ci/run installs it."""
+    import ctypes.util
+
+    if ctypes.util.find_library("harfbuzz-subset") is None:
+        return ("note: HarfBuzz-subset is not installed (Debian/Ubuntu: libharfbuzz-subset0); the PDF tests pass "
+                "without it, and weasyprint's warning about it is not shown")
+    return None
 RIG_FILE = ROOT / "data" / "rigs" / "zhou2022.toml"
 STUDY_FILE = ROOT / "studies" / "zhou2022.toml"
 Q_NOM = np.array([500.0, 600.0, 0.0, 0.0, 0.0, 0.0])

@@ -41,18 +41,57 @@ def _renamed(obj):
     return obj
 
 
-def _subset(got, want, where="") -> None:
-    """Every value the reference holds is in ``got``, exactly; ``got`` may hold more (fields added
-    since, such as capability, are additions, not changes)."""
+#: Values that a third-party library computes, by key: compared within THIRD_PARTY_RTOL relative (and,
+#: for the dimensionless sensitivity indices, THIRD_PARTY_ATOL absolute), not bit for bit, so that the
+#: suite holds on every release the project accepts (pyproject.toml; .ci/constraints-lowest.txt).
+#: Everything else is the project's own arithmetic and is compared exactly.
+THIRD_PARTY = {
+    # p-values and test statistics of scipy.stats (ks_2samp, anderson_ksamp, ttest_ind) and statsmodels
+    # (ttost_ind: its t statistics moved by 2e-15 relative from statsmodels 0.14.2 to 0.15)
+    "pvalue": "p-value", "pvalue_beyond": "p-value", "statistic": "p-value", "df": "p-value",
+    "t_lower": "p-value", "t_upper": "p-value",
+    # intervals built on scipy.stats quantiles (t.ppf, norm.ppf, beta.ppf): the t quantile at 49
+    # degrees of freedom moved by 1.6e-10 relative from scipy 1.11 to 1.17, and the deviation interval,
+    # (mean_ci - simulated) / simulated, amplifies that about 40 times (6.7e-9)
+    "mean_ci": "quantile", "ci": "quantile", "deviation_interval": "quantile",
+    "decline_deviation_interval": "quantile", "decline_measured_interval": "quantile", "interval": "quantile",
+    # numpy.linalg least squares (LAPACK): the linear budget of a sensitivity design
+    "linear_gradient": "lapack", "linear_share": "lapack",
+    # SALib's estimators (Sobol, Morris) and scipy.stats.bootstrap's intervals of the Morris effects
+    "S1": "index", "S1_conf": "index", "ST": "index", "ST_conf": "index", "S2": "index", "S2_conf": "index",
+    "mu": "index", "mu_star": "index", "mu_star_conf": "index", "sigma": "index", "mu_low": "index",
+    "mu_high": "index", "sigma_low": "index", "sigma_high": "index",
+}
+#: 1e-7: some 15 times the largest move seen across the accepted releases (6.7e-9, above), and far below
+#: any change of the model, which moves these values by 1e-6 or more.
+THIRD_PARTY_RTOL = 1e-7
+#: Sensitivity indices are fractions of a variance: values within 1e-12 of 0 are noise of the estimator.
+THIRD_PARTY_ATOL = {"index": 1e-12}
+
+
+def _close(got, want, kind: str) -> bool:
+    import math
+
+    if isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
+        return math.isclose(got, want, rel_tol=THIRD_PARTY_RTOL, abs_tol=THIRD_PARTY_ATOL.get(kind, 0.0))
+    return got == want
+
+
+def _subset(got, want, where="", third=None) -> None:
+    """Every value the reference holds is in ``got``, exactly (those under a key of THIRD_PARTY within
+    its tolerance); ``got`` may hold more (fields added since, such as capability, are additions, not
+    changes)."""
     if isinstance(want, dict):
         assert isinstance(got, dict), where
         for k, v in want.items():
             assert k in got, f"{where}.{k} missing"
-            _subset(got[k], v, f"{where}.{k}")
+            _subset(got[k], v, f"{where}.{k}", THIRD_PARTY.get(k, third))
     elif isinstance(want, list):
         assert isinstance(got, list) and len(got) == len(want), where
         for i, (g, w) in enumerate(zip(got, want, strict=True)):
-            _subset(g, w, f"{where}[{i}]")
+            _subset(g, w, f"{where}[{i}]", third)
+    elif third is not None:
+        assert _close(got, want, third), f"{where}: {got!r} != {want!r} (a {third} value: rtol {THIRD_PARTY_RTOL})"
     else:
         assert got == want, f"{where}: {got!r} != {want!r}"
 
@@ -67,19 +106,24 @@ MOMENT_KEYS = {"mean", "mean_ci", "std", "skewness", "excess_kurtosis", "decline
                "deviation_rate", "deviation_interval", "decline_simulated_pct", "decline_deviation_pts",
                "decline_deviation_interval"}
 MOMENT_RTOL = 1e-12
+#: Validation criteria whose value is the p-value of a test (methods §9).
+TEST_CRITERIA = {"ks", "anderson", "welch", "equivalence"}
 
 
-def _agrees(got, want, where="", moment=False, moved=None):
-    """As :func:`_subset`, but values under a key of MOMENT_KEYS agree within MOMENT_RTOL; counts the
-    values that moved."""
+def _agrees(got, want, where="", moment=False, moved=None, third=None):
+    """As :func:`_subset`, but values under a key of MOMENT_KEYS agree within MOMENT_RTOL (or, from a
+    third-party library as well, within the larger of the two tolerances); counts the values that moved."""
     if isinstance(want, dict):
         for k, v in want.items():
             assert k in got, f"{where}.{k} missing"
-            _agrees(got[k], v, f"{where}.{k}", moment or k in MOMENT_KEYS, moved)
+            _agrees(got[k], v, f"{where}.{k}", moment or k in MOMENT_KEYS, moved, THIRD_PARTY.get(k, third))
     elif isinstance(want, list):
         assert isinstance(got, list) and len(got) == len(want), where
         for i, (g, w) in enumerate(zip(got, want, strict=True)):
-            _agrees(g, w, f"{where}[{i}]", moment, moved)
+            _agrees(g, w, f"{where}[{i}]", moment, moved, third)
+    elif third is not None:
+        assert _close(got, want, third), f"{where}: {got!r} vs {want!r} (a {third} value: rtol {THIRD_PARTY_RTOL})"
+        moved.append(where) if moment and got != want and moved is not None else None
     elif moment and isinstance(want, float):
         assert abs(got - want) <= MOMENT_RTOL * abs(want), f"{where}: {got!r} vs {want!r}"
         moved.append(where) if got != want and moved is not None else None
@@ -105,7 +149,8 @@ def test_streaming_statistics_agree_with_the_pre_streaming_references():
         w = {k: v for k, v in w.items() if k not in ("text", "passed")}
         moment = w["criterion"] in ("deviation", "decline")
         _agrees({k: g[k] for k in w}, {k: v for k, v in w.items() if k != "value"})
-        _agrees({"value": g["value"]}, {"value": w["value"]}, moment=moment, moved=moved)
+        _agrees({"value": g["value"]}, {"value": w["value"]}, moment=moment, moved=moved,
+                third="p-value" if w["criterion"] in TEST_CRITERIA else None)
 
 
 def test_paper_study_modes_are_bit_identical():
@@ -154,7 +199,11 @@ def test_validation_is_bit_identical_but_for_the_sentences_and_the_verdict_rules
     res = run_validation(STUDY_FILE, BENCH, samples=5000, seed=3).to_dict()
     _same(res["groups"], ref["groups"])
     want = [{k: v for k, v in d.items() if k not in ("text", "passed")} for d in ref["verdicts"]]
-    _same(res["verdicts"], want)
+    got = json.loads(json.dumps(_renamed(json_safe(res["verdicts"]))))
+    for g, w in zip(got, want, strict=True):
+        # the value of a test's criterion is its p-value (scipy, statsmodels)
+        _subset({"value": g["value"]}, {"value": w["value"]}, third="p-value" if w["criterion"] in TEST_CRITERIA else None)
+        _subset({k: g[k] for k in w if k != "value"}, {k: v for k, v in w.items() if k != "value"})
 
 
 def test_numba_engine_takes_per_rotor_static_and_known_errors(paper_study):

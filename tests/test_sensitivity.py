@@ -8,7 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tolerance.analysis.sensitivity.design import setup
+# not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
+from tolerance.analysis.sensitivity.design import setup as sensitivity_setup
 from tolerance.analysis.sensitivity.evaluate import evaluate, linear_contributions
 from tolerance.analysis.sensitivity.inputs import Input
 from tolerance.analysis.sensitivity.run import run_sensitivity
@@ -34,7 +35,7 @@ def _small(su, names, **kw):
 
 
 def test_paper_sensitivity_study_has_30_inputs(sens_study):
-    su = setup(sens_study)
+    su = sensitivity_setup(sens_study)
     assert len(su.inputs) == 30
     assert sum(i.kind == "static" for i in su.inputs) == 24 and sum(i.kind == "motion" for i in su.inputs) == 6
     assert [m.name for m in su.modes] == ["none", "II-2"]
@@ -54,7 +55,7 @@ def test_names_by_link_and_by_mechanism_agree(sens_study):
 
 def test_linear_shares_from_the_error_jacobian(sens_study):
     """Mode none, nominal pose: dz = J[2,:]·Δp exactly, so the model's gradient is J's row."""
-    su = setup(sens_study)
+    su = sensitivity_setup(sens_study)
     lin = linear_contributions(su)["none"]["axial"]
     J = sens_study.rig.chain.error_jacobian(sens_study.scenario.nominal_q)
     idx = [i.index if i.kind == "static" else sens_study.rig.chain.joint_indices[i.index] for i in su.inputs]
@@ -64,7 +65,7 @@ def test_linear_shares_from_the_error_jacobian(sens_study):
 
 def test_sobol_first_order_equals_linear_shares_for_the_axial_error(sens_study):
     names = ["link1.dalpha", "link4.da", "link2.da", "link4.dbeta", "link3.dtheta", "link1.dd"]
-    su = _small(setup(sens_study, samples=512), names, modes=(sens_study.modes[0],), outputs=("axial",),
+    su = _small(sensitivity_setup(sens_study, samples=512), names, modes=(sens_study.modes[0],), outputs=("axial",),
                 second_order=False)
     res = run_sensitivity(su)
     entry = res.indices["none"]["axial"]
@@ -81,7 +82,7 @@ def _ishigami(X, a=7.0, b=0.1):
 
 def test_ishigami_through_the_same_engine(sens_study):
     """Known indices (a = 7, b = 0.1): S1 = .3139 .4424 0; ST = .5576 .4424 .2437."""
-    base = setup(sens_study, samples=4096)
+    base = sensitivity_setup(sens_study, samples=4096)
     inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", math.pi, 3.0, "rad") for j in range(3))
     su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",), second_order=True)
     res = run_sensitivity(su, model=lambda X: {"none": {"axial": _ishigami(X)}})
@@ -99,7 +100,7 @@ def test_ishigami_through_the_same_engine(sens_study):
 
 
 def test_morris_on_a_linear_model_and_its_effects(sens_study):
-    base = setup(sens_study, method="morris", samples=40)
+    base = sensitivity_setup(sens_study, method="morris", samples=40)
     inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(4))
     su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",))
     coef = np.array([3.0, -1.0, 0.5, 0.0])
@@ -115,7 +116,7 @@ def test_morris_on_a_linear_model_and_its_effects(sens_study):
 def test_morris_effects_match_salib_mu_star(sens_study):
     from tolerance.analysis.sensitivity.morris import analyse_morris as _morris_one
 
-    base = setup(sens_study, method="morris", samples=20)
+    base = sensitivity_setup(sens_study, method="morris", samples=20)
     su = _small(base, ["link1.dalpha", "link5.dtheta", "link4.da"])
     from SALib.sample import morris as ms
 
@@ -128,7 +129,7 @@ def test_morris_effects_match_salib_mu_star(sens_study):
 
 def test_same_seed_same_indices_other_seed_differs(sens_study):
     names = ["link1.dalpha", "link5.dtheta", "link4.da", "link6.dbeta"]
-    su = _small(setup(sens_study, samples=64), names, outputs=("max_gap", "axial"))
+    su = _small(sensitivity_setup(sens_study, samples=64), names, outputs=("max_gap", "axial"))
     a = run_sensitivity(su).to_dict()["modes"]
     b = run_sensitivity(su).to_dict()["modes"]
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
@@ -193,7 +194,7 @@ def test_bad_sensitivity_field(sens_copy, old, new, field, words, capsys):
         text = text.replace('method = "sobol"', 'method = "morris"', 1)
     sens_copy.write_text(text)
     with pytest.raises(StudyFileError) as info:
-        setup(load_study(sens_copy))
+        sensitivity_setup(load_study(sens_copy))
     msg = str(info.value)
     assert msg.startswith(f"{sens_copy}: {field}"), msg
     for w in words:
@@ -248,7 +249,7 @@ def test_fixed_part_as_inputs_adds_six_pose_inputs(sens_study):
     raw = sens_study.raw
     raw = {**raw, "sensitivity": {**raw["sensitivity"], "fixed_part": "inputs"}}
     st = study_from_dict(raw, base_dir=SENS.parent, path=SENS)
-    su = setup(st, samples=16)
+    su = sensitivity_setup(st, samples=16)
     pose = [i for i in su.inputs if i.kind == "fixed_part"]
     assert [i.name for i in pose] == [f"fixed_part.{a}" for a in ("x", "y", "z", "alpha", "beta", "gamma")]
     assert pose[0].std == pytest.approx(st.scenario.sigma_position)
@@ -294,13 +295,13 @@ def test_sensitivity_folder_records_overrides(tmp_path):
 
 def test_seed_zero_is_reproducible_too(sens_study):
     names = ["link1.dalpha", "link5.dtheta", "link4.da"]
-    su = _small(setup(sens_study, samples=16, seed=0), names, outputs=("axial",))
+    su = _small(sensitivity_setup(sens_study, samples=16, seed=0), names, outputs=("axial",))
     a, b = (json.dumps(run_sensitivity(su).to_dict()["modes"], sort_keys=True) for _ in range(2))
     assert a == b
 
 
 def test_known_static_rig_means_unidentified_deviations(sens_study):
-    su = setup(sens_study, samples=16)
+    su = sensitivity_setup(sens_study, samples=16)
     X = np.zeros((1, len(su.inputs)))
     ident = evaluate(su, X)  # every static error is 0 and known
     rig = evaluate(replace(su, known_static="rig"), X)  # the rig's values, known; no deviation
@@ -324,7 +325,7 @@ def test_bounded_normal_stays_in_band_for_large_k():
 
 def test_workers_do_not_change_numbers(sens_study):
     """Two worker processes dock the rows (about two jobs each) and run the analyses: the numbers of one process."""
-    su = _small(setup(sens_study, samples=16), ["link1.dalpha", "link5.dtheta", "link4.da"], outputs=("max_gap", "axial"))
+    su = _small(sensitivity_setup(sens_study, samples=16), ["link1.dalpha", "link5.dtheta", "link4.da"], outputs=("max_gap", "axial"))
     one = run_sensitivity(su, workers=1)
     two = run_sensitivity(su, workers=2)
     assert json.dumps(one.to_dict()["modes"], sort_keys=True) == json.dumps(two.to_dict()["modes"], sort_keys=True)
@@ -351,7 +352,7 @@ def test_compiled_and_numpy_engines_agree_on_a_sobol_design(sens_study, gap):
 
     st = _fixed_part_inputs(sens_study, ["none", "I", "II-1", "II-2"])
     st = replace(st, options=replace(st.options, gap=gap))
-    su = setup(st, samples=32)
+    su = sensitivity_setup(st, samples=32)
     _, X = sample(su)
     X[::97, su.inputs.index(next(i for i in su.inputs if i.name == "fixed_part.z"))] = 2000.0  # beyond the Z slide
     ref = evaluate(su, X, engine="numpy")
@@ -373,7 +374,7 @@ def test_rows_do_not_depend_on_jobs_workers_threads(sens_study, monkeypatch):
     from tolerance.analysis.sensitivity.design import sample
     from tolerance.simulation.backends import LocalBackend
 
-    su = setup(_fixed_part_inputs(sens_study, ["none", "II-2"]), samples=16)
+    su = sensitivity_setup(_fixed_part_inputs(sens_study, ["none", "II-2"]), samples=16)
     _, X = sample(su)
     ref = evaluate(su, X, threads=1)
     monkeypatch.setattr(evaluate_module, "ROW_CHUNK", 300)
@@ -392,5 +393,5 @@ def test_cli_engine_numba_on_an_unsupported_model_is_one_line(tmp_path, capsys):
     assert main(["sensitivity", str(SENS), "--samples", "16", "--engine", "numba", "--set",
                  'model.pose_error="exact"', "-o", str(out), "--no-progress", "--no-report"]) == 1
     err = capsys.readouterr().err.strip()
-    assert err == ('error: engine numba cannot run this study: it implements pose_error = "first_order" only '
-                   '(got "exact"); use --engine numpy or auto') and not out.exists()
+    assert err == ('error: --engine numba: cannot run this study: it implements pose_error = "first_order" only '
+                   '(got "exact"); use numpy or auto') and not out.exists()

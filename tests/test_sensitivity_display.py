@@ -7,7 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tolerance.analysis.sensitivity.design import draw_rows, sample, setup
+# setup not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
+from tolerance.analysis.sensitivity.design import draw_rows, sample
+from tolerance.analysis.sensitivity.design import setup as sensitivity_setup
 from tolerance.analysis.sensitivity.inputs import Input
 from tolerance.analysis.sensitivity.reliability import MIN_MINORITY_ROWS, NOISE_RTOL
 from tolerance.analysis.sensitivity.run import run_sensitivity
@@ -23,7 +25,7 @@ SENS = ROOT / "studies" / "zhou2022-sensitivity.toml"
 
 @pytest.fixture(scope="module")
 def base():
-    return setup(SENS, samples=64)
+    return sensitivity_setup(SENS, samples=64)
 
 
 def _toy(base, method, d, samples, outputs=("pass",)):
@@ -127,9 +129,9 @@ def _check_layout(fig):
 @pytest.fixture(scope="module")
 def paper_runs():
     """Small runs of the paper rig (30 inputs with their real names)."""
-    sobol = run_sensitivity(replace(setup(SENS, samples=16), second_order=False,
+    sobol = run_sensitivity(replace(sensitivity_setup(SENS, samples=16), second_order=False,
                                     outputs=("max_gap", "std_gap", "pass", "axial", "tilt_y"))).to_dict()
-    morris = run_sensitivity(setup(SENS, method="morris", samples=8)).to_dict()
+    morris = run_sensitivity(sensitivity_setup(SENS, method="morris", samples=8)).to_dict()
     return sobol, morris
 
 

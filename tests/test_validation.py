@@ -211,7 +211,10 @@ def test_statistics_against_scipy_and_statsmodels_directly(study):
     assert t["ks"]["pvalue"] == pytest.approx(stats.ks_2samp(x, y).pvalue, rel=1e-12)
     assert t["welch"]["pvalue"] == pytest.approx(stats.ttest_ind(x, y, equal_var=False).pvalue, rel=1e-12)
     with pytest.warns(UserWarning, match="p-value"):  # scipy caps the AD p-value and says so
-        ad = stats.anderson_ksamp([x, y], variant="midrank")
+        try:  # SciPy ≥ 1.17 names the (default) midrank statistic with `variant`; older ones have no such argument
+            ad = stats.anderson_ksamp([x, y], variant="midrank")
+        except TypeError:
+            ad = stats.anderson_ksamp([x, y])
     assert t["anderson"]["statistic"] == pytest.approx(ad.statistic, rel=1e-12)
     assert t["anderson"]["pvalue"] == pytest.approx(ad.pvalue, rel=1e-12)
     p = ttost_ind(x, y, -0.2 * y.mean(), 0.2 * y.mean(), usevar="unequal")[0]
