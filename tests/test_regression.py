@@ -50,9 +50,7 @@ THIRD_PARTY = {
     # (ttost_ind: its t statistics moved by 2e-15 relative from statsmodels 0.14.2 to 0.15)
     "pvalue": "p-value", "pvalue_beyond": "p-value", "statistic": "p-value", "df": "p-value",
     "t_lower": "p-value", "t_upper": "p-value",
-    # intervals built on scipy.stats quantiles (t.ppf, norm.ppf, beta.ppf): the t quantile at 49
-    # degrees of freedom moved by 1.6e-10 relative from scipy 1.11 to 1.17, and the deviation interval,
-    # (mean_ci - simulated) / simulated, amplifies that about 40 times (6.7e-9)
+    # intervals built on scipy.stats quantiles (t.ppf, norm.ppf, beta.ppf); see THIRD_PARTY_RTOL
     "mean_ci": "quantile", "ci": "quantile", "deviation_interval": "quantile",
     "decline_deviation_interval": "quantile", "decline_measured_interval": "quantile", "interval": "quantile",
     # numpy.linalg least squares (LAPACK): the linear budget of a sensitivity design
@@ -62,8 +60,12 @@ THIRD_PARTY = {
     "mu": "index", "mu_star": "index", "mu_star_conf": "index", "sigma": "index", "mu_low": "index",
     "mu_high": "index", "sigma_low": "index", "sigma_high": "index",
 }
-#: 1e-7: some 15 times the largest move seen across the accepted releases (6.7e-9, above), and far below
-#: any change of the model, which moves these values by 1e-6 or more.
+#: Measured moves: from the lowest accepted releases (.ci/constraints-lowest.txt) to the newest of
+#: 2026-12 (numpy 2.4.6, scipy 1.17.1, statsmodels 0.15.0, SALib 1.6.0) these values moved by at most
+#: 6e-14 relative (the Morris bootstrap bounds; p-values 3.6e-15). An older scipy (1.11 → 1.17) moved
+#: the t quantile at 49 degrees of freedom by 1.6e-10, which the deviation interval,
+#: (mean_ci − simulated) / simulated, amplifies about 40 times, to 6.7e-9. 1e-7 leaves room for a
+#: move of that kind in a future release and is far below any change of the model (1e-6 and more).
 THIRD_PARTY_RTOL = 1e-7
 #: Sensitivity indices are fractions of a variance: values within 1e-12 of 0 are noise of the estimator.
 THIRD_PARTY_ATOL = {"index": 1e-12}
@@ -230,3 +232,21 @@ def test_numba_engine_takes_per_rotor_static_and_known_errors(paper_study):
     with pytest.raises(ValueError, match="per-rotor"):
         simulate_dockings_numba(rig, st.scenario, st.modes, st.compensation, st.options, tT, dq,
                                 static=static[:10])
+
+
+def test_the_comparison_is_exact_but_for_third_party_values():
+    """The comparison these tests use can fail: one ulp of a project number fails, a p-value within
+    THIRD_PARTY_RTOL passes and one beyond it fails."""
+    import math
+
+    want = {"mean": 0.1, "tests": {"ks": {"pvalue": 0.01}}, "ranking": [{"ST": 0.5, "S1": 1e-17}]}
+    _subset(json.loads(json.dumps(want)), want)
+    with pytest.raises(AssertionError, match="mean"):
+        _subset({**want, "mean": math.nextafter(0.1, 1)}, want)
+    near = {**want, "tests": {"ks": {"pvalue": 0.01 * (1 + THIRD_PARTY_RTOL / 2)}}}
+    _subset(near, want)
+    with pytest.raises(AssertionError, match="pvalue"):
+        _subset({**want, "tests": {"ks": {"pvalue": 0.01 * (1 + 10 * THIRD_PARTY_RTOL)}}}, want)
+    _subset({**want, "ranking": [{"ST": 0.5, "S1": -3e-17}]}, want)  # index noise within 1e-12 of 0
+    with pytest.raises(AssertionError, match="ST"):
+        _subset({**want, "ranking": [{"ST": 0.5 + 1e-6, "S1": 1e-17}]}, want)
