@@ -239,6 +239,7 @@ def test_run_with_a_built_kernel_does_not_import_numba(aot_on, tmp_path):
     assert outs["1"] == outs["0"]
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_a_run_on_numbas_jit_saves_the_kernel_once_quietly(tmp_path):
     cache = tmp_path / "kernels"
     env = {**os.environ, "TOLERANCE_KERNEL_CACHE": str(cache), "PYTHONPATH": str(ROOT), "TOLERANCE_AOT": "1"}

@@ -117,7 +117,7 @@ def test_csv_samples_and_frame(tmp_path):
     text = text.replace('rig = "../data/rigs/zhou2022.toml"', f'rig = "{STUDY_FILE.parent.parent / "data/rigs/zhou2022.toml"}"')
     study = tmp_path / "s.toml"
     study.write_text(text)
-    assert main(["run", str(study), "-o", str(tmp_path / "c"), "--samples", "250", "--seed", "4", "-q"]) == 0
+    assert main(["run", str(study), "-o", str(tmp_path / "c"), "--samples", "250", "--seed", "4", "-q", "--no-report"]) == 0
     frame = pd.read_csv(tmp_path / "c" / "samples.csv")
     assert list(frame.columns[:3]) == ["rotor", "none.max_gap_mm", "none.std_gap_mm"]
     result = run_study(study, samples=250, seed=4)

@@ -188,6 +188,7 @@ print(sorted(out))
 """
 
 
+@pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_overlapped_chunks_of_a_fresh_process_on_numba_jit(tmp_path):
     """The first chunk imports numba (the JIT loader): overlapped chunks must not look it up half
     imported (they did: "partially initialized module 'numba' has no attribute 'get_num_threads'")."""

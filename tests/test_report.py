@@ -167,8 +167,12 @@ def test_sensitivity_folder_gets_its_own_report(sens_dir):
 
 
 def test_accuracy_report_with_a_sensitivity_section(run_dir, sens_dir, tmp_path):
-    out = write_report(run_dir, html=True, out_dir=tmp_path, sensitivity=sens_dir)
-    text = _pdf_text(out["pdf"])
+    """The HTML of the report (the PDF of a combined report is read in the test of page 1 below)."""
+    import html
+    import re
+
+    out = write_report(run_dir, html=True, pdf=False, out_dir=tmp_path, sensitivity=sens_dir)
+    text = html.unescape(re.sub(r"<[^>]+>", "", out["html"].read_text()))
     assert "Docking-accuracy report" in text and "Sensitivity" in text
     data = json.loads((sens_dir / "sensitivity.json").read_text())
     e = data["modes"]["none"]["axial"]
