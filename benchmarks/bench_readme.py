@@ -36,6 +36,14 @@ def readme_commands() -> tuple[str, str]:
     return run, test
 
 
+def lowest_tests_command() -> str:
+    """.ci/run's command of the tests on the lowest releases (its lines that run .venv-lowest's pytest)."""
+    text = (ROOT / ".ci" / "run").read_text(encoding="utf-8").replace("\\\n", " ")
+    lines = [line.strip() for line in text.splitlines() if line.strip().startswith(".venv-lowest/bin/python -m pytest")]
+    assert len(lines) == 1, lines
+    return " ".join(lines[0].split())
+
+
 def shell(command: str, cwd: Path, env_extra: dict | None = None) -> dict:
     """``command`` in a new login-less bash, with the environment of a new shell (no virtualenv)."""
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "TOLERANCE_KERNEL_CACHE")}
@@ -82,8 +90,7 @@ def main() -> int:
         print("lowest releases:")
         lowest_install = shell("python3 -m venv .venv-lowest && .venv-lowest/bin/python -m pip install --quiet "
                                "-c .ci/constraints-lowest.txt -e '.[test]'", clone)
-        lowest = shell(".venv-lowest/bin/python -m pytest -q tests/test_regression.py tests/test_statistics.py "
-                       "tests/test_sensitivity.py tests/test_validation.py", clone, durations)
+        lowest = shell(lowest_tests_command(), clone, durations)
         lowest_full = shell(".venv-lowest/bin/python -m pytest -q", clone, durations) if args.lowest_full else None
     out["run"] = {"first_s": runs[0]["wall_s"], "again_s": runs[1]["wall_s"], "exits": [r["exit"] for r in runs],
                   "runs": runs}

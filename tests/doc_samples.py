@@ -214,17 +214,25 @@ def run_python(code: str, folder: Path) -> list[str]:
     return out.getvalue().splitlines()
 
 
+#: What the commands printed, by the commands of a file up to and including it: the same sequence
+#: in another file prints the same (the commands are deterministic), so the last command of a file is
+#: taken from here when another file ran the same sequence (README.md and docs/index.md run one study).
+_PRINTED: dict[tuple, tuple[int, list[str]]] = {}
+
+
 def check_file(path: Path, folder: Path | None = None) -> list[str]:
     """Run every sample of ``path``; the differences, one message each (empty: all agree)."""
     folder = folder or sandbox()
     problems = []
-    for block in blocks(path):
-        if block.info != "console":
-            continue
-        for cmd in commands(block):
-            code, got = run_command(cmd.text, folder)
-            if not matches(cmd.expected, got):
-                problems.append(_diff(block.where, f"$ {cmd.text} (exit {code})", cmd.expected, got))
+    cmds = [(block, cmd) for block in blocks(path) if block.info == "console" for cmd in commands(block)]
+    for i, (block, cmd) in enumerate(cmds):
+        key = tuple(c.text for _, c in cmds[:i + 1])
+        if i == len(cmds) - 1 and key in _PRINTED:  # nothing after it reads what it wrote
+            code, got = _PRINTED[key]
+        else:
+            code, got = _PRINTED[key] = run_command(cmd.text, folder)
+        if not matches(cmd.expected, got):
+            problems.append(_diff(block.where, f"$ {cmd.text} (exit {code})", cmd.expected, got))
     for py, shown in python_outputs(path):
         got = run_python("\n".join(py.lines), folder)
         if not matches(shown.lines, got):

@@ -220,6 +220,7 @@ def test_adaptive_result_is_bit_identical_to_a_fixed_run_of_h_m_rotors(tmp_path)
         assert rec.modes[mode]["max_gap_mm"]["delta"] == numerical_tolerance(st.max_gap.std, 1)
 
 
+@pytest.mark.slow  # processes of their own (two workers): .ci/run runs it
 def test_adaptive_run_on_two_workers_is_bit_identical_and_records_the_lookahead(tmp_path):
     """Two worker processes simulate two adaptive blocks at a time: the same rotors, statistics and
     record as one process; the surplus block is recorded, not used."""

@@ -341,7 +341,8 @@ def _fixed_part_inputs(sens_study, modes):
     return study_from_dict(raw, base_dir=SENS.parent, path=SENS)
 
 
-@pytest.mark.parametrize("gap", ["axial", "distance"])
+# the distance gap in .ci/run's slow step: the NumPy engine docks the design's rows slowly
+@pytest.mark.parametrize("gap", ["axial", pytest.param("distance", marks=pytest.mark.slow)])
 def test_compiled_and_numpy_engines_agree_on_a_sobol_design(sens_study, gap):
     """Every row of a small Sobol design (static, motion and fixed-part inputs; modes none, I, II-1, II-2):
     the gaps and dz within 1e-12 mm and the tilts within 1e-12 rad of the NumPy engine's, the agreement of

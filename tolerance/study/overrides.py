@@ -46,7 +46,12 @@ class Override:
     path: tuple  #: path in that file's document: names (str) and indexes (int); names of items unresolved
     value: object  #: the parsed TOML value
     #: how errors name it: ``--set compensation.kappa=0.8`` or ``overrides item "compensation.kappa=0.8"``
+    #: (:func:`label_of`; as from Python if not given)
     label: str = ""
+
+    def __post_init__(self):
+        if not self.label:
+            object.__setattr__(self, "label", label_of(self.text))
 
     @property
     def key(self) -> str:

@@ -158,6 +158,9 @@ class Study:
     raw: dict = field(default_factory=dict, repr=False)  #: the file's contents (with the --set overrides applied)
     #: the ``--set KEY=VALUE`` overrides applied to the study and rig files, as given
     overrides: tuple[str, ...] = ()
+    #: how messages name those overrides: ``--set KEY=VALUE`` from the command line,
+    #: ``overrides item "KEY=VALUE"`` from Python (:func:`tolerance.study.overrides.label_of`)
+    override_labels: tuple[str, ...] = ()
     #: the rig file's contents as changed by ``--set rig.…`` overrides; None if the rig is the file as it is
     rig_raw: dict | None = field(default=None, repr=False)
 

@@ -321,7 +321,7 @@ def load_study(path, overrides=()) -> Study:
             raise
         raise attribute(_hint(exc), fields, others=[o.label for o in rig_overrides]) from None
     return replace(study, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
-                   overrides=tuple(o.text for o in parsed))
+                   overrides=tuple(o.text for o in parsed), override_labels=tuple(o.label for o in parsed))
 
 
 def _hint(exc: StudyFileError) -> StudyFileError:

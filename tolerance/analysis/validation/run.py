@@ -115,7 +115,7 @@ def check_same_model(sim: Simulation, study: Study) -> None:
     # the keys as a study file spells them (results.json stores the gains under "model")
     study_key = {"model.kappa": "compensation.kappa", "model.lambda": "compensation.lambda",
                  "model.exclude_beta": "compensation.exclude_beta", "model.static_scale": "errors.static_scale"}
-    source = f"the study {study.path}" + (f" with --set {', '.join(study.overrides)}" if study.overrides else "")
+    source = f"the study {study.path}" + (f" with {', '.join(study.override_labels)}" if study.override_labels else "")
     for key, (got, expect) in want.items():
         if got != expect:
             raise DataFileError(
