@@ -22,7 +22,9 @@ def test_quantiles_and_wilson_are_the_libraries(conf):
     for n in (1, 10, 50, 2000, 100_000, 10**8):
         for k in {0, 1, n // 3, n - 1, n}:
             lo, hi = proportion_confint(k, n, alpha=1 - conf, method="wilson")
-            assert wilson_interval(k, n, conf) == (float(lo), float(hi))
+            # statsmodels' numbers, so within a tolerance: before 0.15 it gave the lower end at k = 0 as
+            # -3.5e-18 (its formula's rounding) where the interval starts at 0
+            assert wilson_interval(k, n, conf) == pytest.approx((float(lo), float(hi)), rel=1e-12, abs=1e-15)
 
 
 def test_quantile_interval_ranks_are_scipys_order_statistics():

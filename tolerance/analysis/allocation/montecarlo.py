@@ -221,16 +221,19 @@ def optimise_crn(crn: CRN, target: float, x_start, *, maxiter: int = 200) -> Mon
                     and float(np.max(np.abs(y - y_ref))) <= STALL_STEP):
                 raise StopIteration
 
-    res = minimize(lambda y: problem.cost(np.exp(y)) / c0, y0,
-                   jac=lambda y: problem.cost_gradient(np.exp(y)) * np.exp(y) / c0,
-                   constraints=[{"type": "ineq", "fun": g, "jac": g_jac}], bounds=list(zip(lo, hi, strict=True)),
-                   method="SLSQP", options={"maxiter": int(maxiter), "ftol": SLSQP_FTOL}, callback=stall)
-    y = np.clip(res.x, lo, hi)
-    stalled = "StopIteration" in str(res.message)
-    notes = [] if res.success else [
-        f"SLSQP stopped after {res.nit} iterations: the cost and tolerances changed by less than "
+    try:
+        res = minimize(lambda y: problem.cost(np.exp(y)) / c0, y0,
+                       jac=lambda y: problem.cost_gradient(np.exp(y)) * np.exp(y) / c0,
+                       constraints=[{"type": "ineq", "fun": g, "jac": g_jac}], bounds=list(zip(lo, hi, strict=True)),
+                       method="SLSQP", options={"maxiter": int(maxiter), "ftol": SLSQP_FTOL}, callback=stall)
+        y, nit, success, message = np.clip(res.x, lo, hi), int(res.nit), bool(res.success), str(res.message)
+    except StopIteration:  # an older SciPy (1.13) lets the callback's StopIteration out of SLSQP: the stalled iterate
+        y, nit, success, message = np.clip(history[-1][1], lo, hi), len(history), False, "StopIteration"
+    stalled = "StopIteration" in message
+    notes = [] if success else [
+        f"SLSQP stopped after {nit} iterations: the cost and tolerances changed by less than "
         f"{STALL_COST:g} and {STALL_STEP:g} (log) over {STALL_ITERATIONS} iterations" if stalled
-        else f"SLSQP: {res.message}"]
+        else f"SLSQP: {message}"]
     if np.min(g(y)) < 0:
         # restore feasibility: scale every design tolerance down (clipped at the lower bounds)
         def worst(u):
@@ -243,7 +246,7 @@ def optimise_crn(crn: CRN, target: float, x_start, *, maxiter: int = 200) -> Mon
         notes.append(f"SLSQP ended {-np.min(g(y)):.2g} outside the CRN constraint; tolerances scaled by exp({u:.3g})")
         y = np.clip(y + u, lo, hi)
     x = np.exp(y)
-    return MonteCarloSolution(x=x, iterations=int(res.nit), evaluations=crn.evaluations, target=float(target),
+    return MonteCarloSolution(x=x, iterations=nit, evaluations=crn.evaluations, target=float(target),
                               measure=crn.measure(problem.tolerances(x)), note="; ".join(notes))
 
 
