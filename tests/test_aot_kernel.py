@@ -12,6 +12,9 @@ import pytest
 
 pytest.importorskip("numba")
 pytest.importorskip("llvmlite")
+#: Building the ahead-of-time object is some 9 s of LLVM code generation (once per module): the whole
+#: module runs in .ci/run's slow step (python -m pytest -m slow), not in the README's test command.
+pytestmark = pytest.mark.slow
 
 from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
