@@ -67,6 +67,8 @@ class Command:
     """One ``$`` command of a console block and the output the block shows for it."""
 
     text: str
+    #: the lines that write it in the block, "$ " and continuation lines included
+    source: list[str] = field(default_factory=list)
     expected: list[str] = field(default_factory=list)
 
 
@@ -98,11 +100,11 @@ def commands(block: Block) -> list[Command]:
     while i < len(lines):
         line = lines[i]
         if line.startswith("$ "):
-            text = line[2:]
+            text, first = line[2:], i
             while text.endswith("\\") and i + 1 < len(lines):
                 i += 1
                 text = text[:-1].rstrip() + " " + lines[i].strip()
-            out.append(Command(text))
+            out.append(Command(text, source=lines[first:i + 1]))
         elif out:
             out[-1].expected.append(line)
         else:
@@ -264,7 +266,7 @@ def update(path: Path) -> list[str]:
                 excerpt = True
                 if not matches(cmd.expected, got):
                     left.append(f"{block.where}: the excerpt of $ {cmd.text} no longer matches")
-            new += [f"$ {part}" if k == 0 else part for k, part in enumerate(_command_lines(block, cmd))]
+            new += cmd.source
             new += normalised(got)
         if not excerpt:
             edits.append((block.line, block.line + len(block.lines), [block.indent + s if s else s for s in new]))
@@ -275,19 +277,6 @@ def update(path: Path) -> list[str]:
         text[start:end] = new
     path.write_text("\n".join(text) + "\n", encoding="utf-8")
     return left
-
-
-def _command_lines(block: Block, cmd: Command) -> list[str]:
-    """The lines of ``cmd`` as the block writes them (with its continuation lines)."""
-    for i, line in enumerate(block.lines):
-        if line.startswith("$ "):
-            joined, j = line[2:], i
-            while joined.endswith("\\") and j + 1 < len(block.lines):
-                j += 1
-                joined = joined[:-1].rstrip() + " " + block.lines[j].strip()
-            if joined == cmd.text:
-                return [block.lines[i][2:], *block.lines[i + 1:j + 1]]
-    return [cmd.text]
 
 
 if __name__ == "__main__":  # python -m tests.doc_samples --update [FILE …]

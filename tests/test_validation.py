@@ -584,3 +584,24 @@ def test_qualified_rate_against_the_simulated_one_is_fishers_exact_test():
     assert c["pvalue"] == pytest.approx(want, rel=1e-6) and c["differs"]
     assert c["difference"] == pytest.approx(16 / 50 - ks / ns)
     assert not qualified_vs_simulated(50, 50, 19921, 20000, 0.05)["differs"]
+
+
+def test_samples_or_seed_with_a_given_simulation_is_named_as_written(tmp_path, capsys):
+    """A simulation folder fixes the rotors and seed: samples= or seed= beside it is an error that
+    names the argument from Python and the option on the command line, before any work."""
+    from tolerance.analysis.validation.run import run_validation
+    from tolerance.errors import ArgumentError
+    from tolerance.results.run_folder import load_run
+
+    bench = ROOT / "data" / "measurements" / "zhou2022-bench-synthetic.csv"
+    run = tmp_path / "run"
+    assert main(["run", str(STUDY_FILE), "-o", str(run), "--samples", "500", "--no-report", "-q"]) == 0
+    sim = Simulation.from_folder(load_run(run))
+    for kw, shown in ((dict(samples=10), "samples=10: "), (dict(seed=4), "seed=4: ")):
+        with pytest.raises(ArgumentError, match=f"^{shown}sets up a simulation run now"):
+            run_validation(STUDY_FILE, bench, simulation=sim, **kw)
+    capsys.readouterr()
+    assert main(["validate", str(STUDY_FILE), "--measurements", str(bench), "--simulation", str(run),
+                 "--samples", "5000", "-o", str(tmp_path / "v"), "--no-report"]) == 1
+    assert capsys.readouterr().err.startswith("error: --samples 5000: sets up a simulation run now")
+    assert not (tmp_path / "v").exists()

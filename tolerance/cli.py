@@ -692,7 +692,7 @@ def _set_named(args, exc: BaseException) -> BaseException:
 
 #: The command-line option of each keyword argument that an :class:`ArgumentError` can name.
 _OPTIONS = {"samples": "--samples", "seed": "--seed", "cluster": "--cluster", "workers": "--workers",
-            "threads": "--threads", "engine": "--engine", "chunk_size": "--chunk-size"}
+            "threads": "--threads", "engine": "--engine"}
 
 
 def _one_line(exc: BaseException) -> str:

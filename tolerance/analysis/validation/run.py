@@ -56,10 +56,9 @@ def run_validation(study, measurements, *, simulation: Simulation | None = None,
         if name != study.name:
             raise DataFileError(f"{simulation.source}: the simulation is of study {name!r}, not {study.name!r}")
         if samples is not None or seed is not None:
-            given = "samples" if samples is not None else "seed"
-            raise ArgumentError(given, samples if samples is not None else seed,
-                                "sets up a simulation run now; it cannot be combined with a given simulation "
-                                "(whose rotors and seed are fixed)")
+            name, value = ("samples", samples) if samples is not None else ("seed", seed)
+            raise ArgumentError(name, value, "sets up a simulation run now; it cannot be combined with a given "
+                                "simulation (whose rotors and seed are fixed)")
         check_same_model(simulation, study)
         sim = simulation
     else:
