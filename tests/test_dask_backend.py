@@ -383,37 +383,55 @@ def test_a_port_that_is_not_a_scheduler_is_one_line_not_a_hang(tmp_path, monkeyp
     assert list(tmp_path.iterdir()) == []
 
 
-def slow_summaries(done, task, first, last, *args):
-    """The first pass's job (summarise_blocks), slowly, leaving one marker file per block it finished in ``done``."""
-    time.sleep(0.25)
+def gated_summaries(done, task, first, last, *args):
+    """The first pass's job (summarise_blocks), leaving a marker file per block it finished in ``done``.
+    Once block 0 is done, every other block is held until the file ``done/release`` exists (at most
+    60 s; its marker is then ``held-B``), so the run cannot finish before it is interrupted however
+    loaded the machine is."""
+    held = first > 0 and (Path(done) / "0").exists()
+    deadline = time.monotonic() + 60.0
+    while held and not (Path(done) / "release").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
     out = summarise_blocks(task, first, last, *args)
     for b in range(first, last):
-        (Path(done) / f"{b}").touch()
+        (Path(done) / (f"held-{b}" if held else f"{b}")).touch()
     return out
+
+
+def _ran(markers):
+    """``(blocks run, blocks run after being held)`` from :func:`gated_summaries`' markers."""
+    names = [p.name for p in markers.iterdir() if p.name != "release"]
+    return len(names), sum(n.startswith("held-") for n in names)
 
 
 @pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it
 def test_interrupt_cancels_the_tasks(client, monkeypatch, tmp_path):
     import functools
 
-    monkeypatch.setattr(mc_module, "summarise_blocks", functools.partial(slow_summaries, str(tmp_path)))
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    monkeypatch.setattr(mc_module, "summarise_blocks", functools.partial(gated_summaries, str(markers)))
     queued = []
 
     def interrupt(n):
-        queued.append(len(_run_tasks(client, "slow_summaries-")))
+        queued.append(len(_run_tasks(client, "gated_summaries-")))
         raise KeyboardInterrupt
 
-    with pytest.raises(KeyboardInterrupt):  # 40 tasks of one block
-        run_study(STUDY, samples=40 * RNG_BLOCK, seed=SEED, chunk_size=RNG_BLOCK, client=client, progress=interrupt)
-    assert queued and queued[0] > 2  # the interrupt came while tasks were waiting on the cluster
-    deadline = time.monotonic() + 2.0
-    while _run_tasks(client, "slow_summaries-") and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert _run_tasks(client, "slow_summaries-") == []  # the scheduler forgot them: cancelled
-    # long enough for every block to have finished on the 2 workers had they not been cancelled (40 × 0.25 s / 2)
-    time.sleep(40 * 0.25 / 2)
-    done = len(list(tmp_path.iterdir()))
-    assert 0 < done < 40, f"{done} of 40 blocks ran: the tasks ran to the end instead of being cancelled"
+    try:
+        with pytest.raises(KeyboardInterrupt):  # 40 tasks of one block; block 0 done, the others held
+            run_study(STUDY, samples=40 * RNG_BLOCK, seed=SEED, chunk_size=RNG_BLOCK, client=client,
+                      progress=interrupt)
+        assert queued and queued[0] > 2  # the interrupt came while tasks were waiting on the cluster
+        deadline = time.monotonic() + 5.0
+        while _run_tasks(client, "gated_summaries-") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _run_tasks(client, "gated_summaries-") == []  # the scheduler forgot them: cancelled
+    finally:
+        (markers / "release").touch()  # the tasks already running on the 2 one-thread workers may finish
+    time.sleep(2.0)  # time for every held task to have run had it not been cancelled
+    ran, held = _ran(markers)
+    # of the tasks held, only those the 2 one-thread workers were running when the cancel came
+    assert (markers / "0").exists() and held <= 2 and ran < 40, f"{ran} of 40 blocks ran, {held} after being held"
     assert client.status == "running"  # a client handed in stays open
 
 
@@ -424,18 +442,23 @@ def test_ctrl_c_in_the_cli_leaves_no_folder(client, tmp_path, monkeypatch, capsy
 
     marks = tmp_path / "marks"
     marks.mkdir()
-    monkeypatch.setattr(mc_module, "summarise_blocks", functools.partial(slow_summaries, str(marks)))
+    monkeypatch.setattr(mc_module, "summarise_blocks", functools.partial(gated_summaries, str(marks)))
 
     def interrupt(self, n):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli._Bars, "rotors", interrupt)
     out = tmp_path / "run"
-    rc = main(["run", str(STUDY), "-o", str(out), "--samples", str(40 * RNG_BLOCK), "--chunk-size", str(RNG_BLOCK),
-               "--no-report", "--progress", "--cluster", client.scheduler.address])
+    try:
+        rc = main(["run", str(STUDY), "-o", str(out), "--samples", str(40 * RNG_BLOCK), "--chunk-size",
+                   str(RNG_BLOCK), "--no-report", "--progress", "--cluster", client.scheduler.address])
+    finally:
+        (marks / "release").touch()
     assert rc == 130
     assert "interrupted" in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == [marks] and 0 < len(list(marks.iterdir())) < 40
+    time.sleep(2.0)
+    ran, held = _ran(marks)
+    assert list(tmp_path.iterdir()) == [marks] and held <= 2 and 0 < ran < 40
 
 
 # --- sensitivity on the backend --------------------------------------------------------------------

@@ -354,8 +354,8 @@ class DaskBackend(Backend):
         try:
             with warnings.catch_warnings():  # a task that carries its rows: as intended (see the module docstring)
                 warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
-                for i, job in enumerate(self._shared(jobs)):
-                    futures.append(self.client.submit(fn, *job, key=f"{run}-{i}"))
+                for i, job in enumerate(self._shared(jobs)):  # earlier jobs first: the results are used in order
+                    futures.append(self.client.submit(fn, *job, key=f"{run}-{i}", priority=len(jobs) - i))
             self._live.update(futures)
             position = {f.key: i for i, f in enumerate(futures)}
             done: set[int] = set()
