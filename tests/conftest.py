@@ -29,6 +29,20 @@ def pytest_report_header(config):
         return ("note: HarfBuzz-subset is not installed (Debian/Ubuntu: libharfbuzz-subset0); the PDF tests pass "
                 "without it, and weasyprint's warning about it is not shown")
     return None
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto`` (pytest-xdist): one worker per CPU this process may run on, at most 4, for each
+    worker compiles the numba kernels for itself on a fresh clone (about a minute of one CPU) and
+    holds memory of its own."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cpus = os.cpu_count() or 1
+    return max(1, min(4, cpus))
+
+
 RIG_FILE = ROOT / "data" / "rigs" / "zhou2022.toml"
 STUDY_FILE = ROOT / "studies" / "zhou2022.toml"
 Q_NOM = np.array([500.0, 600.0, 0.0, 0.0, 0.0, 0.0])

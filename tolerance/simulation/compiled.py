@@ -159,8 +159,9 @@ def kernel_args(rig: Rig, scenario, modes, comp: Compensation, options, tT, dq, 
     for m in modes:  # parse_mode's rule, for a Mode built directly: the kernel has no II-0 stage
         if m.method == "II" and m.iterations < 1:
             raise ValueError(f"method II needs K ≥ 1 iterations; got {m.iterations} ({m.name!r})")
-    tT = np.ascontiguousarray(tT, dtype=np.float64)
-    dq = np.ascontiguousarray(dq, dtype=np.float64)
+    # C-contiguous and writable: a read-only array is another type to numba, another ~20 s compile
+    tT = np.require(tT, dtype=np.float64, requirements=("C", "W"))
+    dq = np.require(dq, dtype=np.float64, requirements=("C", "W"))
     if tT.ndim != 3 or tT.shape[1:] != (4, 4):
         raise ValueError(f"tT must have shape (N, 4, 4); got {tT.shape}")
     N = tT.shape[0]

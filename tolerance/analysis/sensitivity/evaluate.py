@@ -100,7 +100,7 @@ def dock_rows(task: RowTask, x: np.ndarray, lo: int = 0):
             z_pose[:, idx] = x[:, j] / pose_sigma[idx]
         tT = targets(rig, sc, z_pose)
     else:  # the fixed part at its nominal pose: one target, the same bits as n rows of zero normals
-        tT = np.ascontiguousarray(np.broadcast_to(targets(rig, sc, np.zeros((1, 6))), (n, 4, 4)))
+        tT = np.repeat(targets(rig, sc, np.zeros((1, 6))), n, axis=0)  # owned and writable, as every tT
     known = task.comp.known_static(rig, static) if task.known_static == "inputs" else None
     pose = any(o in POSE_OUTPUTS for o in task.outputs)
     kw = dict(static=static, known=known, pose=pose)
