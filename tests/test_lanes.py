@@ -76,6 +76,12 @@ def _assert_same_bytes(ref, got, what=""):
         assert ref[k].tobytes() == got[k].tobytes(), f"{what} {k}"
 
 
+#: The scalar reference kernel takes ~20 s to compile on a fresh clone: the comparisons with it run in
+#: the slow step of .ci/run (python -m pytest -m slow); the lane kernel meets the NumPy engine in the suite.
+SCALAR = pytest.mark.slow
+
+
+@SCALAR
 @pytest.mark.parametrize("gap", ["axial", "distance"])
 @pytest.mark.parametrize("fm", [True, False], ids=["fma", "no-fma"])
 @pytest.mark.parametrize("pose", [False, True], ids=["", "pose"])
@@ -88,6 +94,7 @@ def test_lane_kernel_is_the_scalar_kernel_byte_for_byte(rig, scenario, gap, fm, 
     assert np.isfinite(got["out_max"]).all() and got["out_ok"].any() and not got["out_ok"].all()
 
 
+@SCALAR
 def test_ranges_off_the_groups_of_four_and_per_rotor_errors(rig, scenario):
     """Chunks of 37 rotors (every range starts and ends inside a group), per-rotor static and known
     errors, and rotors whose known errors are zero beside rotors whose are not: ε_s = 0 takes
@@ -104,6 +111,7 @@ def test_ranges_off_the_groups_of_four_and_per_rotor_errors(rig, scenario):
         _assert_same_bytes(ref, got, [m.name for m in modes])
 
 
+@SCALAR
 def test_a_bad_rotor_stays_in_its_lane(rig, scenario):
     """A rotor with a NaN target: its outputs are the scalar kernel's (NaN gaps, out of limits), and
     its neighbours in the same group of four keep every bit."""
@@ -196,7 +204,8 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     assert np.signbit(got[4][a == 0.0]).tolist() == (~np.signbit(a[a == 0.0])).tolist()  # -(±0) = ∓0
 
 
-def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, scenario):
+@pytest.mark.parametrize("kernel", ["run_serial", pytest.param("run_reference", marks=SCALAR)])
+def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, scenario, kernel):
     """A method II mode of zero iterations built directly (parse_mode refuses "II-0"); work arrays
     without room for four rotors; fewer than two measuring points (the σ divides by n − 1); a
     singular method I system (a zero pivot)."""
@@ -217,9 +226,8 @@ def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, 
     singular.inputs["mcols"][0, 2] = 0.0  # joint 3 moves nothing: J has a zero column, a zero pivot
     a.inputs["pts"] = np.ascontiguousarray(a.inputs["pts"][:1])
     for args in (a, singular):
-        for fn in (numba_engine.run_reference, numba_engine.run_serial):
-            with pytest.raises(ZeroDivisionError, match="division by zero"):
-                fn(*args.named(args.work(1)).values(), args.N)
+        with pytest.raises(ZeroDivisionError, match="division by zero"):
+            getattr(numba_engine, kernel)(*args.named(args.work(1)).values(), args.N)
 
 
 def test_numba_cache_of_the_kernel_is_dropped_when_any_of_its_sources_changes(tmp_path):
