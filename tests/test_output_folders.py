@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -142,9 +143,39 @@ def test_interrupt_while_rendering_the_report_keeps_the_results(tmp_path, monkey
 
     monkeypatch.setattr(render, "write_report", interrupted)
     out = tmp_path / "r"
-    assert main(["run", str(STUDY_FILE), "--samples", "2000", "--no-progress", "-q", "-o", str(out)]) == 1
+    assert main(["run", str(STUDY_FILE), "--samples", "2000", "--no-progress", "-q", "-o", str(out)]) == 130
     assert "report not written (interrupted" in capsys.readouterr().err
     assert (out / "results.json").is_file() and (out / MARKER).is_file()
+
+
+@pytest.mark.parametrize("command", [
+    ["run", str(STUDY_FILE), "--samples", "2000"],
+    ["sensitivity", str(ROOT / "studies" / "zhou2022-sensitivity.toml"), "--method", "morris", "--samples", "4"],
+])
+def test_the_results_are_in_place_before_the_report_starts(tmp_path, monkeypatch, capsys, command):
+    """The report renders into the finished folder: a report that fails (or hangs, and is
+    interrupted) costs the report, never the results; one line says how to render it again."""
+    import tolerance.report.render as render
+
+    seen = {}
+
+    def failing(folder, *a, **k):
+        folder = Path(folder)
+        seen["folder"] = folder
+        seen["files"] = sorted(p.name for p in folder.iterdir())
+        seen["beside"] = sorted(p.name for p in folder.parent.iterdir())
+        raise RuntimeError("layout exploded")
+
+    monkeypatch.setattr(render, "write_report", failing)
+    out = tmp_path / "r"
+    assert main([*command, "--no-progress", "-q", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "report not written (RuntimeError: layout exploded)" in err
+    assert f"re-render with: tolerance report {out}" in err
+    assert seen["folder"] == out and "provenance.json" in seen["files"]
+    # no partial folder, only the claim the command holds until it ends: the results were renamed into place
+    assert seen["beside"] == [".r.claim", "r"]
+    assert sorted(p.name for p in out.iterdir()) == seen["files"] and [p.name for p in tmp_path.iterdir()] == ["r"]
 
 
 @pytest.mark.parametrize("target", ["/proc/x", "/proc/x/y", "FILE/sub"])

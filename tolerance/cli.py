@@ -437,7 +437,8 @@ def _cmd_sensitivity(args) -> int:
                                  max_memory=args.max_memory, cluster=args.cluster, engine=args.engine,
                                  threads=args.threads)
     errors: list[str] = []
-    write_sensitivity(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    write_sensitivity(result, out, force=args.force)
+    _render_report(args, out, errors)
     print(out if args.quiet else result.summary(top=args.top))
     if not args.quiet:
         print(f"\nresults written to {out}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
@@ -470,28 +471,34 @@ def _refuse_drawn_overrides(args, su) -> None:
                                  "change its tolerance with --set sensitivity.inputs[…].tolerance_… instead")
 
 
-def _report_hook(args, out, errors):
-    def report(tmp):
-        from .report.render import write_report
+def _render_report(args, out, errors: list[str]) -> None:
+    """The report of the results folder ``out``, which is already in place (the results never wait
+    on their report): a failure or an interrupt while rendering is added to ``errors``, never raised."""
+    if not args.report:
+        return
+    from .report.render import write_report
 
-        try:
-            write_report(tmp, shown_as=out)
-        except KeyboardInterrupt:  # the results are computed: keep them, skip the report
-            errors.append("interrupted while rendering it")
-        except Exception as exc:  # the results must survive a failed report
-            if args.debug:
-                import traceback
+    try:
+        write_report(out)
+    except KeyboardInterrupt:  # the results are saved: keep them, skip the report
+        errors.append(_INTERRUPTED)
+    except Exception as exc:  # the results must survive a failed report
+        if args.debug:
+            import traceback
 
-                traceback.print_exc()
-            errors.append(str(exc) if isinstance(exc, ToleranceError) else f"{type(exc).__name__}: {exc}")
+            traceback.print_exc()
+        errors.append(str(exc) if isinstance(exc, ToleranceError) else f"{type(exc).__name__}: {exc}")
 
-    return report if args.report else None
+
+_INTERRUPTED = "interrupted while rendering it"
 
 
 def _report_failed(out, errors) -> int:
+    """One line: the report is missing, the results are kept, and how to render it again; 130 when
+    it was interrupted, else 1."""
     print(f"error: report not written ({errors[0]}); the results are saved in {out}/; "
           f"re-render with: tolerance report {out}", file=sys.stderr)
-    return 1
+    return 130 if errors[0] == _INTERRUPTED else 1
 
 
 def _cmd_validate(args) -> int:
@@ -518,7 +525,8 @@ def _cmd_validate(args) -> int:
                                 seed=args.seed, progress=bars.rotor_callback, command=args.command_line,
                                 max_memory=args.max_memory)
     errors: list[str] = []
-    write_validation(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    write_validation(result, out, force=args.force)
+    _render_report(args, out, errors)
     return _finish(args, out, result, errors, result.verdict)  # pass, fail or not shown; --check: 3 unless pass
 
 
@@ -554,7 +562,8 @@ def _cmd_allocate(args) -> int:
                                 progress=bars.stage_callback, command=args.command_line, max_memory=args.max_memory,
                                 workers=workers, cluster=args.cluster)
     errors: list[str] = []
-    write_allocation(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    write_allocation(result, out, force=args.force)
+    _render_report(args, out, errors)
     return _finish(args, out, result, errors, "pass" if result.passed else "not shown",
                    f" (wall time {result.timing['total']:.1f} s, seed {result.seed})")
 
@@ -577,7 +586,8 @@ def _cmd_diff(args) -> int:
                                       f"{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%SZ')}")
     out = _output_dir(args, "diff")
     errors: list[str] = []
-    write_diff(result, out, force=args.force, extra_files=_report_hook(args, out, errors))
+    write_diff(result, out, force=args.force)
+    _render_report(args, out, errors)
     print(out if args.quiet else result.summary())
     if not args.quiet:
         print(f"\nresults written to {out}/")
@@ -635,7 +645,8 @@ def _cmd_run(args) -> int:
             from .summaries.accuracy import adaptive_cap_warning
 
             print(adaptive_cap_warning(result.to_dict()), file=sys.stderr)
-        write_run(result, out, force=args.force, extra_files=_report_hook(args, out, errors), into=tmp)
+        write_run(result, out, force=args.force, into=tmp)
+    _render_report(args, out, errors)  # the folder is in place: the results never wait on the report
     if errors:
         print(result.summary() if not args.quiet else out)
         return _report_failed(out, errors)
