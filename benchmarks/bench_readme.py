@@ -1,8 +1,8 @@
-"""The README's two commands on a fresh clone, each run twice from a new shell, as a new user would;
-then the slow tests and the tests that compare numbers on the lowest accepted releases, as .ci/run
+"""The README's two commands, each on a fresh clone of its own and run twice from a new shell, as a
+new user would; then (in the test command's clone) the slow tests and the tests that compare numbers on the lowest accepted releases, as .ci/run
 does. Records exit codes, wall times, test counts and the slowest tests.
 
-    python benchmarks/bench_readme.py --json benchmarks/measured-readme-YYYY-MM-DD.json [--lowest-full]
+    python benchmarks/bench_readme.py --json benchmarks/measured-readme-YYYY-MM-DD.json [--lowest-full] [--note TEXT]
 
 The clone is of this checkout's HEAD (commit what you measure). pip's download cache is the user's,
 so "fresh" means a new clone and new environments, not an empty pip cache. --lowest-full also runs
@@ -70,21 +70,26 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--lowest-full", action="store_true")
+    ap.add_argument("--note", default="", help="what else the machine was doing, recorded with the times")
     args = ap.parse_args()
     run_cmd, test_cmd = readme_commands()
     load0 = os.getloadavg()
     out: dict = {"date": time.strftime("%Y-%m-%d"), "machine": {
         "platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
         "commit": subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip(),
-        "note": "a new clone and new environments; pip's download cache is the user's"}
+        "note": "a new clone and new environments for each README command; pip's download cache is the user's"}
     durations = {"PYTEST_ADDOPTS": f"--durations={SLOWEST}"}
     with tempfile.TemporaryDirectory(prefix="tolerance-fresh-") as tmp:
-        clone = Path(tmp) / "tolerance"
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        # each command in a clone of its own, as a new user who runs only that one would (the test
+        # command then compiles every kernel itself, as on CI)
+        clone, test_clone = Path(tmp) / "tolerance", Path(tmp) / "tolerance-tests"
+        for folder in (clone, test_clone):
+            subprocess.run(["git", "clone", "-q", str(ROOT), str(folder)], check=True)
         print("run command, twice:")
         runs = [shell(run_cmd, clone) for _ in range(2)]
-        print("test command, twice:")
-        tests = [shell(test_cmd, clone, durations) for _ in range(2)]
+        print("test command, twice (a clone of its own):")
+        tests = [shell(test_cmd, test_clone, durations) for _ in range(2)]
+        clone = test_clone
         print("slow tests:")
         slow = shell(". .venv/bin/activate && python -m pytest -q -m slow", clone, durations)
         print("lowest releases:")
@@ -104,6 +109,8 @@ def main() -> int:
         out["lowest_full"] = {"exit": lowest_full["exit"], **pytest_summary(lowest_full["stdout_tail"]),
                               "run": lowest_full}
     out["machine"]["loadavg_start"], out["machine"]["loadavg_end"] = load0, os.getloadavg()
+    if args.note:
+        out["note"] += "; " + args.note
     tmp_json = args.json.with_suffix(".tmp")
     tmp_json.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
     tmp_json.replace(args.json)
