@@ -16,6 +16,7 @@ from pathlib import Path
 from . import __version__
 from .errors import ArgumentError, ToleranceError
 from .quantities import check_seed
+from .terminal import escape_controls
 
 __all__ = ["main"]
 
@@ -179,14 +180,26 @@ def _output_options(parser, *, quiet_help: str, bars: str = "the progress bar") 
 
 def _output_dir(args, name: str):
     """The output folder (default runs/<name>-<UTC time>), claimed for this command before any
-    work is done: refused at once if it holds an earlier result (without --force), holds
-    anything else, is being written by another run, or is not writable."""
+    work is done: refused at once if it holds an earlier result (without --force), a result of
+    another kind (even with --force), anything else, is being written by another run, or is not
+    writable."""
     from .results.output import claim_output
 
     out = args.output
     if out is None:
         out = Path("runs") / f"{name}-{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%SZ')}"
-    return args.exit_stack.enter_context(claim_output(out, force=args.force))
+    kind = _FOLDER_KIND[args.command]
+    return args.exit_stack.enter_context(claim_output(out, force=args.force, kind=kind))
+
+
+#: The kind of results folder each command writes (tolerance.results.output.KINDS).
+_FOLDER_KIND = {"run": "run", "sensitivity": "sensitivity", "validate": "validation", "allocate": "allocation",
+                "diff": "diff"}
+
+
+def _path(path) -> str:
+    """A path as printed: one line, its control characters escaped (a name may hold an escape sequence)."""
+    return escape_controls(path, keep="")
 
 
 def _compile_note(args, engine: str, options, rig) -> None:
@@ -439,9 +452,9 @@ def _cmd_sensitivity(args) -> int:
     errors: list[str] = []
     write_sensitivity(result, out, force=args.force)
     _render_report(args, out, errors)
-    print(out if args.quiet else result.summary(top=args.top))
+    print(_path(out) if args.quiet else result.summary(top=args.top))
     if not args.quiet:
-        print(f"\nresults written to {out}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
+        print(f"\nresults written to {_path(out)}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
     return _report_failed(out, errors) if errors else 0
 
 
@@ -496,8 +509,8 @@ _INTERRUPTED = "interrupted while rendering it"
 def _report_failed(out, errors) -> int:
     """One line: the report is missing, the results are kept, and how to render it again; 130 when
     it was interrupted, else 1."""
-    print(f"error: report not written ({errors[0]}); the results are saved in {out}/; "
-          f"re-render with: tolerance report {out}", file=sys.stderr)
+    print(escape_controls(f"error: report not written ({errors[0]}); the results are saved in {out}/; "
+                          f"re-render with: tolerance report {out}", keep=""), file=sys.stderr)
     return 130 if errors[0] == _INTERRUPTED else 1
 
 
@@ -534,11 +547,11 @@ def _finish(args, out, result, errors: list[str], verdict: str, tail: str = "") 
     """Print the summary (or, with -q, the folder and the verdict) and return the exit status:
     1 if the report failed, 3 with --check if the verdict is not a pass, else 0."""
     if args.quiet:
-        print(out)
+        print(_path(out))
         print("VERDICT: " + verdict)
     else:
         print(result.summary())
-        print(f"\nresults written to {out}/{tail}")
+        print(f"\nresults written to {_path(out)}/{tail}")
     if errors:
         return _report_failed(out, errors)
     return 3 if args.check and not result.passed else 0
@@ -588,9 +601,9 @@ def _cmd_diff(args) -> int:
     errors: list[str] = []
     write_diff(result, out, force=args.force)
     _render_report(args, out, errors)
-    print(out if args.quiet else result.summary())
+    print(_path(out) if args.quiet else result.summary())
     if not args.quiet:
-        print(f"\nresults written to {out}/")
+        print(f"\nresults written to {_path(out)}/")
     return _report_failed(out, errors) if errors else 0
 
 
@@ -604,7 +617,7 @@ def _cmd_report(args) -> int:
                            validation=args.validation)
     for kind in ("pdf", "html"):
         if kind in written:
-            print(written[kind])
+            print(_path(written[kind]))
     return 0
 
 
@@ -644,17 +657,17 @@ def _cmd_run(args) -> int:
         if result.adaptive is not None and result.adaptive.capped:
             from .summaries.accuracy import adaptive_cap_warning
 
-            print(adaptive_cap_warning(result.to_dict()), file=sys.stderr)
+            print(escape_controls(adaptive_cap_warning(result.to_dict()), keep=""), file=sys.stderr)
         write_run(result, out, force=args.force, into=tmp)
     _render_report(args, out, errors)  # the folder is in place: the results never wait on the report
     if errors:
-        print(result.summary() if not args.quiet else out)
+        print(result.summary() if not args.quiet else _path(out))
         return _report_failed(out, errors)
     if args.quiet:
-        print(out)
+        print(_path(out))
     else:
         print(result.summary())
-        print(f"\nresults written to {out}/ (wall time {result.provenance['wall_time_s']:.2f} s, seed {result.seed})")
+        print(f"\nresults written to {_path(out)}/ (wall time {result.provenance['wall_time_s']:.2f} s, seed {result.seed})")
     return 0
 
 

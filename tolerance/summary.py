@@ -4,12 +4,19 @@ Every result's ``summary()`` returns a :class:`Summary` (as statsmodels' results
 do): ``print(result.summary())`` shows plain text, ``summary.as_html()`` gives an
 HTML fragment, and notebooks show it through ``_repr_html_``. A summary holds
 strings only: the result formats its own numbers; this module only lays them out.
+
+Its text is bound for a terminal, and its strings may come from files someone else wrote
+(a study title, a mode or an input name, a cost note): the text escapes their control
+characters (:func:`tolerance.terminal.escape_controls`). A table cell is one line, so a
+newline or tab in it is escaped too; a paragraph keeps its newlines and tabs.
 """
 
 from __future__ import annotations
 
 import html
 from dataclasses import dataclass, field
+
+from .terminal import escape_controls
 
 __all__ = ["Summary", "Table"]
 
@@ -38,14 +45,15 @@ class Table:
             object.__setattr__(self, "align", ("<",) + (">",) * (n - 1))
 
     def as_text(self) -> str:
-        widths = [max(len(h), *(len(r[i]) for r in self.rows)) if self.rows else len(h)
-                  for i, h in enumerate(self.header)]
+        header = [escape_controls(h, keep="") for h in self.header]
+        rows = [[escape_controls(c, keep="") for c in r] for r in self.rows]
+        widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
 
         def line(cells):
             return "  ".join(f"{c:{a}{w}}" for c, a, w in zip(cells, self.align, widths, strict=True)).rstrip()
 
-        out = [self.title] if self.title else []
-        out += [line(self.header), line(["-" * w for w in widths]), *(line(r) for r in self.rows)]
+        out = [escape_controls(self.title)] if self.title else []
+        out += [line(header), line(["-" * w for w in widths]), *(line(r) for r in rows)]
         return "\n".join(out)
 
     def as_html(self) -> str:
@@ -76,7 +84,8 @@ class Summary:
         object.__setattr__(self, "blocks", tuple(self.blocks))
 
     def __str__(self) -> str:
-        return "\n".join([self.title, *(b.as_text() if isinstance(b, Table) else b for b in self.blocks)])
+        return "\n".join([escape_controls(self.title),
+                          *(b.as_text() if isinstance(b, Table) else escape_controls(b) for b in self.blocks)])
 
     def __repr__(self) -> str:
         return str(self)

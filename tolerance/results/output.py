@@ -13,6 +13,12 @@
 * **Marker.** Every results folder holds ``.tolerance-results``. ``--force`` replaces
   only a folder that holds it (or an empty one), never a folder with anything else in
   it, never the working directory or one of its parents.
+* **Kind.** A results folder's kind (run, sensitivity, validation, allocation, diff) is
+  the result file it holds (:data:`KINDS`). ``--force`` replaces only a folder of the
+  kind being written: a diff never takes the place of a sensitivity folder.
+* **Names.** A folder name that the hidden siblings (``.NAME.partial-PID-XXXXXXXX``)
+  would make too long for the file system is refused before any work, as is a path
+  the system cannot look up; one line each.
 * **Failures.** A write failure (disk full, permissions) is one
   :class:`~tolerance.errors.OutputError` line and leaves nothing half-written; an
   earlier folder is untouched.
@@ -21,6 +27,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
 import os
 import shutil
@@ -31,13 +38,21 @@ from pathlib import Path
 
 from ..errors import OutputError, OutputExistsError, ToleranceError
 from .folder import UMASK
-from .names import ALLOCATION_JSON, PROVENANCE, RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
+from .names import ALLOCATION_JSON, DIFF_JSON, PROVENANCE, RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
 
-__all__ = ["MARKER", "check_output_dir", "claim_output", "write_folder", "assemble_folder", "is_results_folder"]
+__all__ = ["MARKER", "KINDS", "check_output_dir", "claim_output", "write_folder", "assemble_folder",
+           "is_results_folder", "folder_kind"]
 
 #: The file that marks a folder as written by tolerance.
 MARKER = ".tolerance-results"
-_RESULT_FILES = (RESULTS, SENSITIVITY_JSON, VALIDATION_JSON, ALLOCATION_JSON)
+#: The kind of a results folder, by the result file it holds (the command that writes it).
+KINDS = {RESULTS: "run", SENSITIVITY_JSON: "sensitivity", VALIDATION_JSON: "validation",
+         ALLOCATION_JSON: "allocation", DIFF_JSON: "diff"}
+_RESULT_FILES = tuple(KINDS)
+#: Bytes the longest hidden sibling adds to a folder's name: ``.`` + ``.partial-`` + a pid of
+#: up to 7 digits + ``-`` + mkdtemp's 8 characters (``NAME-<UTC time>-XXXXXXXX``, a folder kept
+#: beside one that appeared meanwhile, adds as many).
+_SIBLING_EXTRA = 1 + len(".partial-") + 7 + 1 + 8
 #: Claims held by this process: resolved folder → claim file.
 _HELD: dict[Path, int] = {}
 
@@ -51,18 +66,69 @@ def is_results_folder(path: Path) -> bool:
     return (path / PROVENANCE).is_file() and any((path / f).is_file() for f in _RESULT_FILES)
 
 
+def folder_kind(path) -> str | None:
+    """``"run"``, ``"sensitivity"``, ``"validation"``, ``"allocation"`` or ``"diff"``: the kind of
+    results folder ``path`` is, by the result file it holds (:data:`KINDS`); None without one."""
+    path = Path(path)
+    return next((kind for name, kind in KINDS.items() if (path / name).is_file()), None)
+
+
 def _describe_os_error(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
-def check_output_dir(path, *, force: bool = False) -> Path:
-    """Refuse an output location that cannot take a new results folder; returns the path."""
+def _check_name(path: Path) -> None:
+    """Refuse a folder name that, with the suffix of its hidden siblings, the file system cannot hold."""
+    size = len(os.fsencode(path.name))
+    probe = next((p for p in (path.parent, *path.parent.parents) if p.is_dir()), Path("."))
+    try:
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    if size + _SIBLING_EXTRA > name_max:
+        raise OutputError(f"{path}: the folder name is {size} bytes long; an output folder's name may have at most "
+                          f"{name_max - _SIBLING_EXTRA} bytes here (the file system allows {name_max}, less "
+                          f"{_SIBLING_EXTRA} for the hidden folder it is assembled in); choose a shorter -o")
+
+
+def _check_kind(path: Path, kind: str | None) -> None:
+    """Refuse to replace results folder ``path`` by one of another ``kind`` (None: not known, no check)."""
+    if kind is None:
+        return
+    there = folder_kind(path)
+    if there == kind:
+        return
+    if there is None:
+        if all(e.name == MARKER for e in path.iterdir()):
+            return  # the marker alone: nothing to lose
+        raise OutputExistsError(f"{path}: is a results folder of tolerance that holds no result file "
+                                f"({', '.join(KINDS)}), so what it holds is unknown; --force replaces only a folder "
+                                f"of the same kind, not with a {kind} folder; choose another -o")
+    held = next(name for name, k in KINDS.items() if k == there)
+    raise OutputExistsError(f"{path}: is a {there} folder (it holds {held}); a {kind} folder would replace it, and "
+                            "--force replaces only a folder of the same kind; choose another -o")
+
+
+def check_output_dir(path, *, force: bool = False, kind: str | None = None) -> Path:
+    """Refuse an output location that cannot take a new results folder; returns the path.
+
+    ``kind`` (a value of :data:`KINDS`) is the kind of folder to be written: with ``force``,
+    an existing results folder of another kind is refused (a sensitivity folder is never
+    replaced by a diff)."""
     path = Path(path)
     try:
-        resolved = path.resolve()
-        cwd = Path.cwd().resolve()
+        return _check_output_dir(path, force, kind)
     except OSError as exc:
-        raise OutputError(f"{path}: cannot be used as an output folder ({_describe_os_error(exc)})") from None
+        if isinstance(exc, ToleranceError):
+            raise
+        hint = "; choose a shorter -o" if exc.errno == errno.ENAMETOOLONG else ""
+        raise OutputError(f"{path}: cannot be used as an output folder ({_describe_os_error(exc)}{hint})") from None
+
+
+def _check_output_dir(path: Path, force: bool, kind: str | None) -> Path:
+    _check_name(path)
+    resolved = path.resolve()
+    cwd = Path.cwd().resolve()
     if resolved == cwd or resolved in cwd.parents:
         raise OutputExistsError(f"{path}: is the working directory or one of its parents; choose a new folder with -o")
     if path.is_symlink():
@@ -80,13 +146,16 @@ def check_output_dir(path, *, force: bool = False) -> Path:
             entries = [e for e in path.iterdir()]
         except OSError as exc:
             raise OutputError(f"{path}: cannot be read ({_describe_os_error(exc)})") from None
+        ours = bool(entries) and is_results_folder(path)
+        if ours:
+            _check_kind(path, kind)  # with or without --force: another kind is never replaced
         if entries and not force:
-            what = "holds an earlier run" if is_results_folder(path) else "is not empty"
+            what = "holds an earlier run" if ours else "is not empty"
             raise OutputExistsError(
                 f"{path}: output folder exists and {what}; choose another -o"
-                + (" or pass --force to replace it" if is_results_folder(path) else "")
+                + (" or pass --force to replace it" if ours else "")
             )
-        if entries and not is_results_folder(path):
+        if entries and not ours:
             raise OutputExistsError(
                 f"{path}: holds files that tolerance did not write (no {MARKER} marker); --force replaces only "
                 "tolerance results folders; choose another -o"
@@ -201,9 +270,10 @@ def _release(out: Path, fd: int) -> None:
 
 
 @contextmanager
-def claim_output(path, *, force: bool = False):
-    """Claim output folder ``path`` for the duration of a command (see the module docstring)."""
-    out = check_output_dir(path, force=force)
+def claim_output(path, *, force: bool = False, kind: str | None = None):
+    """Claim output folder ``path`` for the duration of a command (see the module docstring);
+    ``kind`` as for :func:`check_output_dir`."""
+    out = check_output_dir(path, force=force, kind=kind)
     key = out.resolve()
     if key in _HELD:
         yield out
@@ -211,7 +281,7 @@ def claim_output(path, *, force: bool = False):
     fd = _acquire(out)
     _HELD[key] = fd
     try:
-        check_output_dir(out, force=force)  # again, now that no other tolerance run can change it
+        check_output_dir(out, force=force, kind=kind)  # again, now that no other tolerance run can change it
         yield out
     finally:
         _HELD.pop(key, None)
@@ -272,6 +342,7 @@ def _replace_dir(tmp: Path, out: Path, force: bool) -> None:
             keep.rmdir()
             os.replace(tmp, keep)
             raise OutputExistsError(f"{out}: appeared while this run computed; its results were kept in {keep}")
+        _check_kind(out, folder_kind(tmp))  # a writer that did not name its kind when it claimed the folder
         old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-", dir=out.parent))
         old.rmdir()
         os.replace(out, old)
