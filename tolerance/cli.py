@@ -595,8 +595,8 @@ def _cmd_diff(args) -> int:
                                      "choose another -o")
     result = diff_runs(a, b, confidence=args.confidence, unpaired=args.unpaired, command=args.command_line)
     if args.output is None:
-        args.output = Path("runs") / (f"{args.run_a.resolve().name}-vs-{args.run_b.resolve().name}-"
-                                      f"{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%SZ')}")
+        names = [run.resolve().name[:96] for run in (args.run_a, args.run_b)]  # a name the file system can hold
+        args.output = Path("runs") / (f"{names[0]}-vs-{names[1]}-{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%SZ')}")
     out = _output_dir(args, "diff")
     errors: list[str] = []
     write_diff(result, out, force=args.force)

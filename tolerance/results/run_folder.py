@@ -7,6 +7,7 @@ resolved ``study.toml`` and a copy of its ``rig.toml`` (docs/results-schema.md).
 
 from __future__ import annotations
 
+import reprlib
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -14,6 +15,7 @@ from pathlib import Path
 
 from ..errors import DataFileError, ToleranceError
 from ..quantities import INDEXES, index_field
+from ..study.schema import printable
 from ..study.study_file import load_study
 from .distributions import SeriesCounts, read_distributions, write_distributions
 from .folder import write_json
@@ -23,7 +25,8 @@ from .resolved import write_inputs
 from .result_files import read_json, read_result, write_result
 from .samples_writer import SamplesWriter
 
-__all__ = ["write_run", "RunFolder", "load_run", "read_samples", "samples_file", "samples_columns", "write_samples"]
+__all__ = ["write_run", "RunFolder", "load_run", "read_samples", "samples_file", "samples_columns", "samples_rows",
+           "write_samples", "check_modes_field"]
 
 
 def write_run(result, out_dir, *, force: bool = False, extra_files=None, shown_as=None, into=None) -> Path:
@@ -162,6 +165,23 @@ def samples_columns(path: Path) -> list[str]:
         raise DataFileError(f"{path}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
 
+def samples_rows(path: Path) -> int:
+    """Rows of a samples file: from the Parquet footer, or by counting the CSV's lines (block by
+    block, never the whole file in memory) less its header."""
+    try:
+        if path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            return int(pq.read_metadata(path).num_rows)
+        lines, last = 0, b"\n"
+        with open(path, "rb") as fh:
+            while block := fh.read(1 << 20):
+                lines, last = lines + block.count(b"\n"), block[-1:]
+        return max(0, lines + (last != b"\n") - 1)
+    except Exception as exc:  # a truncated or foreign file: name it, whatever the reader raised
+        raise DataFileError(f"{path}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
+
+
 def read_samples(run_dir):
     """The per-rotor samples of a run folder (pandas DataFrame), or None if it saved none."""
     import pandas as pd
@@ -176,6 +196,15 @@ def read_samples(run_dir):
         raise DataFileError(f"{run_dir}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
 
+def check_modes_field(path: Path, results: dict) -> None:
+    """``modes`` of a ``results.json``: a table of one table per mode (the loader iterates its names)."""
+    modes = results["modes"]
+    if not isinstance(modes, dict) or not modes or not all(isinstance(v, dict) for v in modes.values()):
+        got = printable(reprlib.repr(modes), 60)
+        raise DataFileError(f"{path}: field 'modes' must be a table of one table per mode (as 'tolerance run' "
+                            f"writes it); got {got}")
+
+
 def load_run(run_dir) -> RunFolder:
     """Read a results folder written by ``tolerance run``."""
     run_dir = Path(run_dir)
@@ -183,6 +212,7 @@ def load_run(run_dir) -> RunFolder:
         raise DataFileError(f"{run_dir}: no such results folder")
     results = read_result(run_dir / RESULTS, "tolerance run", ("schema_version", "modes", "samples", "seed",
                                                               "threshold_mm"))
+    check_modes_field(run_dir / RESULTS, results)
     provenance = read_json(run_dir / PROVENANCE)
     if not (run_dir / STUDY).is_file():
         raise DataFileError(f"{run_dir / STUDY}: not found; the report needs the run's resolved study")
@@ -195,7 +225,9 @@ def load_run(run_dir) -> RunFolder:
         columns = set(samples_columns(found))
         missing = [c for c in need if c not in columns]
         if missing:
-            raise DataFileError(f"{run_dir}: samples file lacks column(s) {', '.join(missing)}")
+            modes = ", ".join(dict.fromkeys(printable(c.rpartition(".")[0], 40) for c in missing))
+            raise DataFileError(f"{run_dir / RESULTS}: mode(s) {modes} no longer match the columns of {found.name} "
+                                f"(it lacks {printable(', '.join(missing), 120)})")
     dist = run_dir / DISTRIBUTIONS
     return RunFolder(run_dir, results, provenance, study, rig_raw, found,
                      distributions_file=dist if dist.is_file() else None)

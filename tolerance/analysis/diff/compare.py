@@ -9,8 +9,10 @@ random-number definition differ, are not paired; ``unpaired=True`` compares them
 independent samples (Welch and Newcombe's independent intervals).
 
 The inputs are loaded run folders (:class:`tolerance.results.run_folder.RunFolder` or
-anything with its ``path``, ``results``, ``provenance``, ``study.raw``, ``rig_raw`` and
-``per_rotor()``); nothing here reads files.
+anything with its ``path``, ``results``, ``provenance``, ``study``, ``rig_raw`` and
+``per_rotor()``); nothing here reads files. What the comparison uses of each folder is
+checked first (:func:`.inputs.check_run_for_diff`), so that a tampered folder is refused in
+its own name rather than compared.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from ...errors import PairingError
 from ...quantities import INDEXES, index_field
 from ...study.overrides import flatten
 from ..provenance import Clock, package_versions
+from .inputs import check_run_for_diff
 from .intervals import (
     paired_mean_interval,
     paired_rate_interval,
@@ -167,6 +170,8 @@ def diff_runs(a, b, *, confidence: float | None = None, unpaired: bool = False,
         The command line, recorded in the provenance.
     """
     clock = Clock()
+    for run in (a, b):
+        check_run_for_diff(run)
     for run in (a, b):
         if run.per_rotor() is None:
             raise PairingError(f"{run.path}: holds no per-rotor samples (its study has output.samples_format = "
