@@ -24,7 +24,7 @@ def read_json(path: Path, command: str = "tolerance run") -> dict:
         raise DataFileError(f"{path}: not found; is {path.parent} a results folder of '{command}'?")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
         raise DataFileError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
         raise DataFileError(f"{path}: not a results file of tolerance (a JSON object was expected)")
