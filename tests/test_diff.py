@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -98,12 +99,21 @@ def test_mismatched_seed_is_refused_in_one_line(runs, tmp_path, capsys):
     assert v["ci"] == pytest.approx([ci.low, ci.high], rel=1e-9)
 
 
-def test_other_random_numbers_are_refused(runs):
+def test_other_random_numbers_are_refused(runs, tmp_path):
     a = load_run(runs / "base")
-    other = dataclasses.replace(a, provenance={**a.provenance, "rng": {**a.provenance["rng"],
-                                                                       "draw_order": a.provenance["rng"]["draw_order"][::-1]}})
-    with pytest.raises(PairingError, match="rng.draw_order .*the rigs' drives differ"):
-        diff_runs(a, other)
+    shutil.copytree(runs / "base", tmp_path / "twin")
+    twin = load_run(tmp_path / "twin")
+    other = dataclasses.replace(twin, provenance={**twin.provenance, "rng": {
+        **twin.provenance["rng"], "draw_order": twin.provenance["rng"]["draw_order"][::-1]}})
+    # the folder whose provenance departs from its own rig is the one named, whichever is A
+    for x, y in ((a, other), (other, a)):
+        with pytest.raises(PairingError, match=f"^{tmp_path / 'twin'}: .*rng.draw_order .*its provenance.json does "
+                                               "not match the drives of its rig.toml"):
+            diff_runs(x, y)
+    old = dataclasses.replace(twin, provenance={**twin.provenance, "rng": {**twin.provenance["rng"], "block_rotors": 1024}})
+    for x, y in ((a, old), (old, a)):
+        with pytest.raises(PairingError, match=f"^{tmp_path / 'twin'}: .*rng.block_rotors 1024 against 4096"):
+            diff_runs(x, y)
 
 
 def test_cli_writes_diff_json_and_refuses_to_overwrite(runs, tmp_path, capsys):

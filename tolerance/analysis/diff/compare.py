@@ -24,6 +24,8 @@ import numpy as np
 
 from ...errors import PairingError
 from ...quantities import INDEXES, index_field
+from ...results.names import PROVENANCE, RIG
+from ...simulation.random import BIT_GENERATOR, RNG_BLOCK, SEEDING, draw_order
 from ...study.overrides import flatten
 from ..provenance import Clock, package_versions
 from .inputs import check_run_for_diff
@@ -103,10 +105,26 @@ def _pairing(a, b) -> None:
             raise PairingError(f"{(a if key not in ra else b).path}: provenance.json does not record rng.{key}, so "
                                "its rotors cannot be paired; pass --unpaired")
         if ra[key] != rb[key]:
-            why = " (the rigs' drives differ)" if key == "draw_order" else ""
+            a_odd = rb[key] == _scheme(b, key) and ra[key] != _scheme(a, key)
+            odd, other = (a, b) if a_odd else (b, a)
+            po, pt = odd.provenance["rng"][key], other.provenance["rng"][key]
+            why = ""
+            if key == "draw_order":
+                why = (" (the rigs' drives differ)" if po == _scheme(odd, key) else
+                       f" (its {PROVENANCE} does not match the drives of its {RIG})")
             raise PairingError(
-                f"{b.path}: its rotors draw other random numbers than those of {a.path} (rng.{key} "
-                f"{_short(rb[key])} against {_short(ra[key])}{why}), so they cannot be paired; pass --unpaired")
+                f"{odd.path}: its rotors draw other random numbers than those of {other.path} (rng.{key} "
+                f"{_short(po)} against {_short(pt)}{why}), so they cannot be paired; pass --unpaired")
+
+
+def _scheme(run, key: str):
+    """What rng.``key`` of ``run`` would be, had this tolerance written it: the draw order from
+    the drives of the run's own rig, the other entries this version's constants. Only names the
+    folder that departs from its own records in a pairing error (an older scheme is no error)."""
+    if key == "draw_order":
+        sources = getattr(getattr(getattr(getattr(run, "study", None), "rig", None), "drives", None), "sources", None)
+        return draw_order(sources) if sources is not None else None
+    return {"bit_generator": BIT_GENERATOR, "seeding": SEEDING, "block_rotors": RNG_BLOCK}.get(key)
 
 
 def _short(v) -> str:
