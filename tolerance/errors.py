@@ -7,9 +7,11 @@ exits with status 1. The file-specific classes also inherit :class:`ValueError`.
 
 from __future__ import annotations
 
+import math
+
 __all__ = ["ToleranceError", "ArgumentError", "StudyFileError", "DataFileError", "OutputExistsError", "OutputError", "ReportError",
            "AllocationError", "InfeasibleRequirementError", "InverseKinematicsError", "PairingError",
-           "ClusterError", "ClusterArgumentError"]
+           "ClusterError", "ClusterArgumentError", "value_text"]
 
 
 class ToleranceError(Exception):
@@ -25,11 +27,22 @@ class ArgumentError(ToleranceError, ValueError):
         self.argument = argument
         self.value = value
         self.reason = reason
-        super().__init__(f"{argument}={value!r}: {reason}")
+        super().__init__(f"{argument}={value_text(value, repr)}: {reason}")
 
     def as_option(self, option: str) -> str:
         """The message as the command line says it, after its ``option`` (``--samples 1: …``)."""
-        return f"{option} {self.value}: {self.reason}"
+        return f"{option} {value_text(self.value)}: {self.reason}"
+
+
+def value_text(value, show=str) -> str:
+    """``show(value)`` for a message; an integer too long for Python to write out (more than
+    ``sys.get_int_max_str_digits()`` digits, e.g. a seed of 5,000 digits) as its number of digits."""
+    try:
+        return show(value)
+    except ValueError:
+        if isinstance(value, int):
+            return f"(a whole number of about {math.floor(math.log10(abs(value))) + 1:,} digits)"
+        return f"(a {type(value).__name__} too long to show)"
 
 
 class StudyFileError(ToleranceError, ValueError):

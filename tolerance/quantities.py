@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 
+from .errors import value_text
+
 __all__ = [
     "INDEXES",
     "INDEX_SYMBOL",
@@ -88,7 +90,7 @@ MAX_SEED = 2**63 - 1
 def check_seed(seed: int) -> int:
     """``seed`` as an int in 0..MAX_SEED; ValueError (naming the range) otherwise."""
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-        raise ValueError(f"must be a whole number in 0..2**63-1; got {seed!r}")
+        raise ValueError(f"must be a whole number in 0..2**63-1; got {value_text(seed, repr)}")
     return int(seed)
 
 

@@ -25,7 +25,7 @@ import tomllib
 from dataclasses import dataclass
 
 from ..errors import StudyFileError
-from .schema import printable
+from .schema import HUGE_NUMBER_TEXT, huge_integer, printable
 
 __all__ = ["Override", "parse_override", "parse_overrides", "apply_overrides", "attribute", "flatten",
            "label_of", "RIG_PREFIX", "SET_OPTION"]
@@ -113,6 +113,9 @@ def parse_override(text, option: str | None = None) -> Override:
         if not path or not isinstance(path[0], str):
             raise _error(label, "give a key of the rig file after rig., e.g. rig.links.Z.static_errors.da_mm=0.02 "
                                "(to change which rig the study uses, set study.rig)")
+    huge = huge_integer(f"v = {raw}") if re.fullmatch(r"[+-]?[0-9_]+", raw) else None
+    if huge is not None:  # tomllib cannot read it, and it is no bare string either
+        raise _error(label, f"a whole number of {huge[2]:,} digits; {HUGE_NUMBER_TEXT}")
     return Override(text=text, file=file, path=tuple(path), value=_parse_value(raw), label=label)
 
 

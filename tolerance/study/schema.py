@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any
@@ -187,6 +188,26 @@ def field_path(loc) -> str:
     return out
 
 
+#: The largest whole number a study or rig file holds: study.seed, at most 2**63 − 1.
+HUGE_NUMBER_TEXT = ("no value of a study or rig file has so many (the largest, study.seed, must be a whole number in "
+                    "0..2**63-1)")
+
+
+def huge_integer(text: str) -> tuple[int, str | None, int] | None:
+    """``(line, dotted key, digits)`` of the first integer in TOML ``text`` with more digits than
+    Python converts (``sys.get_int_max_str_digits()``, 4300: tomllib then fails with a ValueError
+    that names neither), or None. The key is the table header above it and the key on its line."""
+    limit = sys.get_int_max_str_digits()
+    m = re.search(r"[0-9][0-9_]{%d,}" % limit, text) if limit else None
+    if m is None or sum(c.isdigit() for c in m.group()) <= limit:
+        return None
+    start = text.rfind("\n", 0, m.start()) + 1
+    key = re.match(r"\s*([^=\s][^=]*?)\s*=", text[start:m.start()])
+    table = re.findall(r"^\s*\[+\s*([^\]]+?)\s*\]", text[:start], re.M)
+    dotted = ".".join(p for p in (table[-1] if table else None, key.group(1) if key else None) if p) or None
+    return text.count("\n", 0, m.start()) + 1, dotted, sum(c.isdigit() for c in m.group())
+
+
 def read_toml(path: Path) -> dict[str, Any]:
     """Read a TOML file, reporting a missing file or a syntax error as StudyFileError."""
     try:
@@ -202,6 +223,10 @@ def read_toml(path: Path) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+        huge = huge_integer(text)
+        if huge is not None and not isinstance(exc, tomllib.TOMLDecodeError):
+            line, key, digits = huge
+            raise StudyFileError(path, key, f"line {line}: a whole number of {digits:,} digits; {HUGE_NUMBER_TEXT}") from None
         raise StudyFileError(path, None, f"invalid TOML: {printable(exc, 200)}") from None
 
 
