@@ -175,3 +175,123 @@ def test_mean_intervals_match_scipy():
     est, lo, hi = welch_interval(a[:150], b, 0.9)
     ci = stats.ttest_ind(b, a[:150], equal_var=False).confidence_interval(0.9)
     assert (lo, hi) == pytest.approx((ci.low, ci.high), rel=1e-12)
+
+
+# --------------------------------------------------------------------------- what a diff reads
+
+
+def _tampered(src, dest, file="results.json", **changes):
+    """A copy of run folder ``src`` whose ``file`` has ``changes`` (dotted keys) applied."""
+    shutil.copytree(src, dest)
+    doc = json.loads((dest / file).read_text())
+    for key, value in changes.items():
+        *parents, last = key.split(".")
+        node = doc
+        for p in parents:
+            node = node[p]
+        node[last] = value
+    (dest / file).write_text(json.dumps(doc))
+    return dest
+
+
+def _rename(entry: dict, old: str, new: str) -> dict:
+    return {new if k == old else k: v for k, v in entry.items()}
+
+
+_RANGE = "must be a number > 0 and ≤ 1000 (mm)"
+_STUDY = "but the run's resolved study.toml has"
+
+
+@pytest.mark.parametrize("side", ["A", "B"])
+@pytest.mark.parametrize(("changes", "expected"), [
+    pytest.param({"threshold_mm": float("nan")}, f"results.json: threshold_mm {_RANGE}; got NaN", id="threshold-nan"),
+    pytest.param({"threshold_mm": 1e308}, f"results.json: threshold_mm {_RANGE}; got 1e+308", id="threshold-1e308"),
+    pytest.param({"threshold_mm": 0.09}, f"results.json: threshold_mm is 0.09, {_STUDY} study.threshold_mm = 0.08",
+                 id="threshold-other"),
+    pytest.param({"samples": 999999}, "results.json: samples is 999,999, but samples.parquet holds 3,000 rotors (rows)",
+                 id="samples-999999"),
+    pytest.param({"samples": -5}, "results.json: samples must be a whole number ≥ 2", id="samples-negative"),
+    pytest.param({"samples": "3000"}, "results.json: samples must be a whole number ≥ 2", id="samples-string"),
+    pytest.param({"seed": 8}, f"results.json: seed is 8, {_STUDY} study.seed = 7", id="seed-other"),
+    pytest.param({"confidence": float("inf")}, "results.json: confidence must be a number in (0, 1); got Infinity",
+                 id="confidence-inf"),
+    pytest.param({"study.name": "evil\x1b]0;pwned\x07"},
+                 f"results.json: study.name is 'evil\\x1b]0;pwned\\x07', {_STUDY} study.name = 'zhou2022'",
+                 id="name-escapes"),
+    pytest.param({"schema_version": 99}, "results.json: schema_version 99 is not supported", id="schema-version"),
+    pytest.param({"modes": 5}, "results.json: field 'modes' must be a table of one table per mode", id="modes-number"),
+])
+def test_a_tampered_results_file_is_refused_in_its_own_name(runs, tmp_path, capsys, side, changes, expected):
+    bad = _tampered(runs / "base", tmp_path / "tampered", **changes)
+    a, b = (bad, runs / "kappa") if side == "A" else (runs / "kappa", bad)
+    assert main(["diff", str(a), str(b), "-o", str(tmp_path / "d"), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {bad}/") and "unexpected" not in err, err
+    assert expected in err and str(runs / "kappa") not in err and "\x1b" not in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_renamed_modes_and_units_are_refused_naming_the_mismatch(runs, tmp_path, capsys):
+    r = json.loads((runs / "base" / "results.json").read_text())
+    cases = {
+        "mode": ({"modes": _rename(r["modes"], "II-1", "II-9")},
+                 "results.json: mode(s) II-9 no longer match the columns of samples.parquet"),
+        "unit": ({"modes.II-1": _rename(r["modes"]["II-1"], "max_gap_mm", "max_gap_um")},
+                 "results.json: modes.II-1 has no max_gap_mm table"),
+        "order": ({"modes": dict(reversed(r["modes"].items()))},
+                  "results.json: its modes (II-3, II-2, II-1, I, none) no longer match compensation.modes of the run's "
+                  "resolved study.toml (none, I, II-1, II-2, II-3)"),
+    }
+    for name, (changes, expected) in cases.items():
+        bad = _tampered(runs / "base", tmp_path / name, **changes)
+        assert main(["diff", str(runs / "kappa"), str(bad), "-o", str(tmp_path / "d"), "-q"]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"error: {bad}/results.json: ") and expected in err, err
+
+
+def test_samples_rows_are_read_from_the_file_not_trusted(runs, tmp_path, capsys):
+    """A CSV samples file: its rows are counted (no footer); the claimed samples must match."""
+    from tolerance.results.run_folder import samples_rows
+
+    assert samples_rows(runs / "short" / "samples.parquet") == 2000
+    csv = tmp_path / "csv"
+    assert main(["run", str(STUDY_FILE), "-o", str(csv), "--samples", "300", "--seed", "7",
+                 "--set", 'output.samples_format="csv"', *RUN]) == 0
+    assert samples_rows(csv / "samples.csv") == 300
+    (tmp_path / "x.csv").write_text("rotor\n0\n1")  # no newline at the end
+    assert samples_rows(tmp_path / "x.csv") == 2
+    d = diff_runs(load_run(runs / "base"), load_run(csv)).to_dict()
+    assert d["rotors"] == 300
+    capsys.readouterr()
+    bad = _tampered(csv, tmp_path / "bad", samples=3000)
+    doc = (bad / "study.toml").read_text().replace("samples = 300\n", "samples = 3000\n")
+    (bad / "study.toml").write_text(doc)  # study.toml agrees: the file's rows still do not
+    assert main(["diff", str(runs / "base"), str(bad), "-o", str(tmp_path / "d")]) == 1
+    err = capsys.readouterr().err
+    assert f"error: {bad}/results.json: samples is 3,000, but samples.csv holds 300 rotors (rows)" in err
+
+
+def test_tampered_provenance_is_refused_in_its_own_name(runs, tmp_path, capsys):
+    rng = json.loads((runs / "base" / "provenance.json").read_text())["rng"]
+    for i, changes in enumerate([{"rng.block_rotors": "4096"}, {"set": 5}, {"rng": [1]}, {"engine": {"x": 1}},
+                                 {"rng.draw_order": list(reversed(rng["draw_order"]))}]):
+        bad = _tampered(runs / "base", tmp_path / f"p{i}", "provenance.json", **changes)
+        for a, b in ((bad, runs / "kappa"), (runs / "kappa", bad)):
+            assert main(["diff", str(a), str(b), "-o", str(tmp_path / "d"), "-q"]) == 1
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1, err
+            assert err.startswith((f"error: {bad}: ", f"error: {bad}/provenance.json: ")), err
+
+
+def test_diff_does_not_replace_a_folder_of_another_kind(runs, tmp_path, capsys):
+    sens = tmp_path / "sens"
+    sens.mkdir()
+    for name in (".tolerance-results", "sensitivity.json", "provenance.json"):
+        (sens / name).write_text("{}")
+    assert main(["diff", str(runs / "base"), str(runs / "kappa"), "-o", str(sens), "--force", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err == (f"error: {sens}: is a sensitivity folder (it holds sensitivity.json); a diff folder would replace "
+                   "it, and --force replaces only a folder of the same kind; choose another -o\n")
+    assert sorted(p.name for p in sens.iterdir()) == [".tolerance-results", "provenance.json", "sensitivity.json"]
+    assert main(["diff", str(runs / "base"), str(runs / "kappa"), "-o", str(tmp_path / "d"), "-q"]) == 0
+    assert main(["diff", str(runs / "base"), str(runs / "kappa"), "-o", str(tmp_path / "d"), "-q", "--force"]) == 0

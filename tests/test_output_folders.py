@@ -266,3 +266,90 @@ def test_first_run_says_it_compiles(tmp_path, monkeypatch, capsys):
     assert main(["run", str(STUDY_FILE), "--samples", "500", "--no-report", "--no-progress", "-o",
                  str(tmp_path / "p")]) == 0
     assert "compiling" not in capsys.readouterr().err
+
+
+def _fake_folder(path, result_file: str):
+    """A results folder of some kind, as far as the output code can tell: marker, provenance, result file."""
+    path.mkdir()
+    for name in (MARKER, "provenance.json", result_file):
+        (path / name).write_text("{}")
+    return sorted(p.name for p in path.iterdir())
+
+
+MEASURED = ROOT / "data" / "measurements" / "zhou2022-bench-synthetic.csv"
+#: Each command that writes a folder, up to -o (all are refused before they compute anything).
+COMMANDS = {
+    "run": ["run", str(STUDY_FILE), "--samples", "2000", "--no-report", "--no-progress", "-q"],
+    "sensitivity": ["sensitivity", str(ROOT / "studies" / "zhou2022-sensitivity.toml"), "--method", "morris",
+                    "--samples", "4", "--no-report", "--no-progress", "-q"],
+    "validation": ["validate", str(STUDY_FILE), "--measurements", str(MEASURED), "--samples", "2000", "--no-report",
+                   "--no-progress", "-q"],
+    "allocation": ["allocate", str(ROOT / "studies" / "zhou2022-allocation.toml"), "--no-report", "--no-progress", "-q"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_force_replaces_only_a_folder_of_the_same_kind(tmp_path, capsys, command):
+    """Issue 20, defect 10: `diff -o SENSITIVITY_FOLDER --force` replaced a sensitivity folder by a diff."""
+    other = "diff.json" if command != "run" else "sensitivity.json"
+    there = "diff" if command != "run" else "sensitivity"
+    folder = tmp_path / "f"
+    before = _fake_folder(folder, other)
+    for force in (["--force"], []):
+        assert main([*COMMANDS[command], "-o", str(folder), *force]) == 1
+        line = _one_error_line(capsys.readouterr().err)
+        assert line == (f"error: {folder}: is a {there} folder (it holds {other}); a {command} folder would replace it, "
+                        "and --force replaces only a folder of the same kind; choose another -o")
+        assert sorted(p.name for p in folder.iterdir()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no claim, no partial folder left
+
+
+def test_force_on_a_folder_of_unknown_kind_is_refused_unless_it_holds_only_the_marker(tmp_path, capsys):
+    odd = tmp_path / "odd"
+    odd.mkdir()
+    (odd / MARKER).write_text("{}")
+    (odd / "notes.txt").write_text("mine")
+    assert main([*RUN, "-o", str(odd), "--force"]) == 1
+    assert "holds no result file" in _one_error_line(capsys.readouterr().err)
+    assert (odd / "notes.txt").read_text() == "mine"
+    (odd / "notes.txt").unlink()
+    assert main([*RUN, "-o", str(odd), "--force"]) == 0 and (odd / "results.json").is_file()
+
+
+def test_the_python_writers_keep_folder_kinds_too(tmp_path):
+    """Without the command line's claim: the kind of what was written is checked before the swap."""
+    from tolerance.errors import OutputExistsError
+    from tolerance.results.output import folder_kind, write_folder
+
+    sens = tmp_path / "sens"
+    before = _fake_folder(sens, "sensitivity.json")
+    with pytest.raises(OutputExistsError, match="is a sensitivity folder .* a run folder would replace it"):
+        write_folder(sens, lambda tmp: (tmp / "results.json").write_text("{}"), force=True)
+    assert sorted(p.name for p in sens.iterdir()) == before and folder_kind(sens) == "sensitivity"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sens"]
+    write_folder(sens, lambda tmp: (tmp / "sensitivity.json").write_text("[]"), force=True)
+    assert (sens / "sensitivity.json").read_text() == "[]" and not (sens / "provenance.json").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "diff"])
+def test_a_name_too_long_for_the_file_system_is_one_line(tmp_path, capsys, command):
+    """Issue 20, defect 9: a 300-character -o gave 'OSError: [Errno 36] File name too long'."""
+    if command == "diff":
+        assert main([*RUN, "-o", str(tmp_path / "r")]) == 0
+        argv = ["diff", str(tmp_path / "r"), str(tmp_path / "r"), "-q"]
+    else:
+        argv = RUN
+    capsys.readouterr()
+    name_max = os.pathconf(tmp_path, "PC_NAME_MAX")  # 255 on most file systems
+    long = tmp_path / ("x" * 300)
+    assert main([*argv, "-o", str(long)]) == 1
+    line = _one_error_line(capsys.readouterr().err)
+    assert line == (f"error: {long}: the folder name is 300 bytes long; an output folder's name may have at most "
+                    f"{name_max - 26} bytes here (the file system allows {name_max}, less 26 for the hidden folder it "
+                    "is assembled in); choose a shorter -o")
+    assert main([*argv, "-o", str(long / "sub")]) == 1
+    line = _one_error_line(capsys.readouterr().err)
+    assert line.endswith("cannot be used as an output folder (File name too long; choose a shorter -o)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["r"] if command == "diff" else [])
+    longest = tmp_path / ("y" * (name_max - 26))
+    assert main([*argv, "-o", str(longest)]) == 0 and longest.is_dir()

@@ -38,7 +38,14 @@ from pathlib import Path
 
 from ..errors import OutputError, OutputExistsError, ToleranceError
 from .folder import UMASK
-from .names import ALLOCATION_JSON, DIFF_JSON, PROVENANCE, RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
+from .names import (
+    ALLOCATION_JSON,
+    DIFF_JSON,
+    PROVENANCE,
+    RESULTS,
+    SENSITIVITY_JSON,
+    VALIDATION_JSON,
+)
 
 __all__ = ["MARKER", "KINDS", "check_output_dir", "claim_output", "write_folder", "assemble_folder",
            "is_results_folder", "folder_kind"]

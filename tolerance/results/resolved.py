@@ -7,6 +7,7 @@ from pathlib import Path
 import tomli_w
 
 from ..study.schema import printable
+from ..terminal import escape_controls
 from .folder import atomic_write_bytes, atomic_write_text
 from .names import RIG, STUDY
 
@@ -36,10 +37,11 @@ def write_inputs(tmp: Path, study, name: str, out: Path, *, command: str = "tole
         for part in table.split("."):
             node = node.setdefault(part, {})
         node[key] = value
-    header = (
-        f"# Resolved study of {name}: the file as given, with {what}.\n"
+    rerun = command.format(study=out / STUDY)
+    header = (  # a comment holds no control character (TOML): a folder name with one is written escaped
+        f"# Resolved study of {escape_controls(name, keep='')}: the file as given, with {what}.\n"
         + (f"# Its values include {sets}" + (f" (the rig's in {RIG})" if study.rig_raw is not None else "")
            + ".\n" if sets else "") +
-        f"# Re-run with: {command.format(study=out / STUDY)}\n"
+        f"# Re-run with: {escape_controls(rerun, keep='')}\n"
     )
     atomic_write_text(tmp / STUDY, header + tomli_w.dumps(resolved))

@@ -198,7 +198,7 @@ def huge_integer(text: str) -> tuple[int, str | None, int] | None:
     Python converts (``sys.get_int_max_str_digits()``, 4300: tomllib then fails with a ValueError
     that names neither), or None. The key is the table header above it and the key on its line."""
     limit = sys.get_int_max_str_digits()
-    m = re.search(r"[0-9][0-9_]{%d,}" % limit, text) if limit else None
+    m = re.search(rf"[0-9][0-9_]{{{limit},}}", text) if limit else None
     if m is None or sum(c.isdigit() for c in m.group()) <= limit:
         return None
     start = text.rfind("\n", 0, m.start()) + 1

@@ -65,7 +65,7 @@ def _results_fields(run) -> None:
     if not (_number(r["threshold_mm"]) and 0 < r["threshold_mm"] <= MAX_THRESHOLD_MM):
         raise bad("threshold_mm", f"must be a number > 0 and ≤ {MAX_THRESHOLD_MM} (mm)")
     conf = r.get("confidence")
-    if conf is not None and not (_number(conf) and 0 < conf < 1):
+    if "confidence" in r and not (_number(conf) and 0 < conf < 1):
         raise bad("confidence", "must be a number in (0, 1)")
     study = r.get("study")
     if not isinstance(study, dict):
