@@ -136,3 +136,28 @@ def test_threads_option_does_not_change_numbers(tmp_path):
     assert ra["modes"] == rb["modes"]
     assert ra["provenance"]["threads"] == 1
     assert rb["provenance"]["threads"] in (1, 2)  # capped by the cores numba sees
+
+
+def test_a_seed_of_5000_digits_is_one_line_wherever_it_is_given(tmp_path, capsys):
+    """Issue 20, defect 9: Python reads no integer of more than 4300 digits from text, and the
+    study file, --set and the Python API each stumbled on it differently."""
+    from tolerance.errors import ArgumentError
+
+    seed = "9" * 5000
+    rule = "must be a whole number in 0..2**63-1"
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY_FILE.read_text().replace("seed = 20220427", f"seed = {seed}")
+                     .replace('rig = "../data/rigs/', f'rig = "{STUDY_FILE.parents[1]}/data/rigs/'))
+    assert main(["run", str(study), "-o", str(tmp_path / "o"), "--no-report"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {study}: study.seed: line 13: a whole number of 5,000 "
+                                                   "digits;") and rule in err and "unexpected" not in err, err
+    assert main(["run", str(STUDY_FILE), "--set", f"study.seed={seed}", "-o", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: --set study.seed=999") and "a whole number of 5,000 digits" in err and rule in err
+    with pytest.raises(SystemExit) as e:
+        main(["run", str(STUDY_FILE), "--seed", seed, "-o", str(tmp_path / "o")])
+    assert e.value.code == 2 and f"argument --seed: {rule}" in capsys.readouterr().err
+    with pytest.raises(ArgumentError, match=r"^seed=\(a whole number of 5,000 digits\): must be a whole"):
+        run_study(STUDY_FILE, samples=100, seed=int(seed[:4000]) * 10**1000 + 1)
+    assert not (tmp_path / "o").exists()

@@ -41,7 +41,9 @@ def value_text(value, show=str) -> str:
         return show(value)
     except ValueError:
         if isinstance(value, int):
-            return f"(a whole number of about {math.floor(math.log10(abs(value))) + 1:,} digits)"
+            digits = math.floor(math.log10(abs(value))) + 1  # the float log may round up at 10**k − 1
+            digits -= abs(value) < 10 ** (digits - 1)
+            return f"(a whole number of {digits:,} digits)"
         return f"(a {type(value).__name__} too long to show)"
 
 
