@@ -2,7 +2,7 @@
 
 Exit status: 0 success; 1 an error in a study, data file or output folder (one
 ``error:`` line, no traceback unless ``--debug``); 2 a command-line usage error;
-130 interrupted.
+130 interrupted (Ctrl-C); 143 terminated (SIGTERM), 129 hung up (SIGHUP).
 """
 
 from __future__ import annotations
@@ -651,13 +651,18 @@ def main(argv=None) -> int:
     """Entry point; returns the exit status."""
     from contextlib import ExitStack
 
+    from .simulation.lifeline import Terminated, signals_as_interrupt
+
     parser = _parser()
     args = parser.parse_args(argv)
     args.command_line = _command_line(argv)
     try:
-        with ExitStack() as stack:
+        with signals_as_interrupt(), ExitStack() as stack:  # SIGTERM, SIGHUP: the clean-up of Ctrl-C
             args.exit_stack = stack
             return args.func(args)
+    except Terminated as exc:
+        print(f"{exc.word}; no results folder was written", file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         print("interrupted; no results folder was written", file=sys.stderr)
         return 130

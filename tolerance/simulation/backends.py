@@ -12,7 +12,8 @@ context manager: leaving it cancels what is still running and closes what it ope
   numba's threaded kernel before: a fork after GNU OpenMP has started its threads is not
   safe). Opened as a context manager (``with``, as :func:`open_backend`'s callers do), it
   keeps its pool from the first job list that needs one to :meth:`~Backend.close`, so
-  that the later job lists of a run do not start processes again.
+  that the later job lists of a run do not start processes again. Its workers end when
+  this process dies, ``kill -9`` included (:func:`.lifeline.watch_parent`).
 * :class:`DaskBackend` — the jobs as ``dask.distributed`` tasks. An argument that is the
   same object in every job (the run's :class:`~tolerance.simulation.monte_carlo.BlockTask`)
   is sent once, as the result of one task that every job depends on, not pickled into every
@@ -45,7 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ClusterArgumentError, ClusterError
-from . import cancel
+from . import cancel, lifeline
 from .engines import resolve_threads
 
 __all__ = ["Backend", "LocalBackend", "DaskBackend", "ClusterSpec", "parse_cluster", "open_backend",
@@ -129,9 +130,11 @@ class LocalBackend(Backend):
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = self._context
-        if isinstance(ctx, str):
-            ctx = multiprocessing.get_context(ctx)
-        return ProcessPoolExecutor(max_workers=self._workers, mp_context=ctx)
+        ctx = multiprocessing.get_context(ctx) if ctx is None or isinstance(ctx, str) else ctx
+        # a fork server, not this process, is the parent of its workers (and ends when this process does)
+        parent = None if ctx.get_start_method() == "forkserver" else os.getpid()
+        return ProcessPoolExecutor(max_workers=self._workers, mp_context=ctx, initializer=lifeline.watch_parent,
+                                   initargs=(parent,))
 
     @property
     def workers(self) -> int:
@@ -484,25 +487,69 @@ def _client_within(distributed, address: str, timeout: float):
     """``distributed.Client(address)``, or TimeoutError if it is not made within ``timeout`` s plus
     a short grace. Dask's own connect timeout leaves out the handshake, so a client pointed at a
     port where something else listens (the dashboard's 8787, a web server) waits forever; the
-    client is therefore made in a daemon thread that is abandoned at the deadline."""
+    client is therefore made in a daemon thread that is abandoned at the deadline.
+
+    A client whose start fails or is abandoned is closed here (:func:`_discard`): left to the
+    garbage collector, a half-made client closes itself from ``Client.__del__``, which waits 10 s
+    on its stopped event loop and prints a traceback, also at the interpreter's exit."""
     import threading
 
     made: dict = {}
+    lock = threading.Lock()
+
+    class Tracked(distributed.Client):
+        def start(self, **kwargs):  # before it connects: the caller can close it if that fails or hangs
+            with lock:
+                made["half"] = self
+            return super().start(**kwargs)
+
+    def half_made():
+        with lock:  # exactly one of the two threads closes it
+            return made.pop("half", None)
 
     def make():
         try:
-            made["client"] = distributed.Client(address, timeout=timeout, set_as_default=False)
+            client = Tracked(address, timeout=timeout, set_as_default=False)
         except BaseException as exc:  # handed to the caller's thread
             made["error"] = exc
+            _discard(half_made())
+        else:
+            with lock:
+                made["client"] = made.pop("half", client)
 
     thread = threading.Thread(target=make, name="tolerance-dask-connect", daemon=True)
     thread.start()
-    thread.join(timeout + 3.0)
+    try:
+        thread.join(timeout + 3.0)
+    except BaseException:  # Ctrl-C, SIGTERM: the client still starting is not wanted
+        _discard(half_made())
+        raise
     if thread.is_alive():
-        raise TimeoutError(f"timed out: something answers at {address} but not as a Dask scheduler")
+        _discard(half_made())
+        raise _NoHandshake("something accepts connections there but sent no Dask handshake")
     if "error" in made:
         raise made["error"]
     return made["client"]
+
+
+class _NoHandshake(TimeoutError):
+    """A TCP connection was accepted but no Dask handshake came back in time."""
+
+
+def _discard(client) -> None:
+    """Close a client that never finished starting, quietly and at once (see :func:`_client_within`)."""
+    if client is None:
+        return
+    try:
+        client.close(timeout=2)
+    except Exception:  # noqa: BLE001 - it never worked; nothing of it is needed
+        pass
+
+
+def _not_a_scheduler(what: str, why: str = "a scheduler listens on port 8786 unless told otherwise, "
+                     "its dashboard on 8787") -> ClusterError:
+    return ClusterError(f"{what}: something answered there but not as a Dask scheduler ({why}); check the "
+                        "address (docs/cluster.md)")
 
 
 def _tls_missing(what: str) -> str:
@@ -523,16 +570,20 @@ def _connect(address: str, timeout: float, *, spec: str | None, what: str) -> Da
             raise ClusterError(_tls_missing(what))
     try:
         client = _client_within(distributed, address, timeout)
-    except (OSError, TimeoutError) as exc:
+    except distributed.comm.CommClosedError:  # connected, then closed before any handshake
+        raise _not_a_scheduler(what, "it closed the connection without a Dask handshake") from None
+    except (OSError, TimeoutError) as exc:  # nothing listens, an unroutable host, or a silent listener
         reason = " ".join(str(exc).split()) or type(exc).__name__
-        why = "" if "timed out" in reason.lower() else f" ({reason})"
+        why = f" ({reason})" if isinstance(exc, _NoHandshake) or "timed out" not in reason.lower() else ""
         raise ClusterError(f"{what}: no Dask scheduler answered within {timeout:g} s{why}; start one with "
                            "`dask scheduler` and `dask worker` (docs/cluster.md) or check the address") from None
     except (ValueError, TypeError) as exc:  # e.g. tls:// without a TLS configuration (a TypeError in distributed)
         reason = " ".join(str(exc).split())
         if address.startswith("tls://") and ("ssl" in reason.lower() or "tls" in reason.lower()):
             raise ClusterError(_tls_missing(what)) from None
-        raise ClusterError(f"{what}: cannot connect ({reason})") from None
+        raise _not_a_scheduler(what) from None
+    except Exception:  # noqa: BLE001 - a reply that is not Dask's protocol: e.g. an HTTP status line read as
+        raise _not_a_scheduler(what) from None  # the length of a 3 EiB frame (a MemoryError)
     try:
         client.wait_for_workers(1, timeout=timeout)
     except (OSError, TimeoutError):
@@ -562,22 +613,30 @@ def _start_local(spec: ClusterSpec, timeout: float) -> DaskBackend:
     distributed = _import_distributed()
     n = spec.n_workers or os.cpu_count() or 1
     environ = dict(os.environ)
+    backend = None
     try:
-        with warnings.catch_warnings(), _environ_kept(environ):
-            # its HTTP server moves off a busy port 8787 with a warning: not ours to show
-            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=logging.CRITICAL,
-                                               preload=[__name__])
-    except Exception as exc:  # a cluster that cannot start is one line, like one that cannot be reached
-        raise ClusterError(f"cluster {spec.text}: could not start a local Dask cluster "
-                           f"({type(exc).__name__}: {' '.join(str(exc).split())})") from None
-    try:
-        client = distributed.Client(cluster, timeout=max(timeout, 30.0), set_as_default=False)
-    except BaseException:
-        cluster.close()
+        with lifeline.signals_deferred():  # a cluster whose workers are still starting cannot be closed
+            try:
+                with warnings.catch_warnings(), _environ_kept(environ):
+                    # its HTTP server moves off a busy port 8787 with a warning: not ours to show
+                    warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+                    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                       dashboard_address=None, silence_logs=logging.CRITICAL,
+                                                       preload=[__name__])
+            except Exception as exc:  # a cluster that cannot start is one line, like one that cannot be reached
+                raise ClusterError(f"cluster {spec.text}: could not start a local Dask cluster "
+                                   f"({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+            try:
+                client = distributed.Client(cluster, timeout=max(timeout, 30.0), set_as_default=False)
+            except BaseException:
+                cluster.close()
+                raise
+            backend = DaskBackend(client, owns=True, cluster=cluster, spec=spec.text, environ=environ)
+    except BaseException:  # e.g. Ctrl-C held during the start, delivered at its end
+        if backend is not None:
+            backend.close()
         raise
-    return DaskBackend(client, owns=True, cluster=cluster, spec=spec.text, environ=environ)
+    return backend
 
 
 @contextmanager
