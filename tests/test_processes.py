@@ -61,6 +61,17 @@ def _finish(p, timeout=120.0) -> tuple[int, str]:
     return rc, "".join(line for line in text.splitlines(keepends=True) if not line.startswith("note: "))
 
 
+#: the child processes that a test saw; killed after it, also when it failed (code without the fix leaves them)
+_SEEN: list = []
+
+
+@pytest.fixture(autouse=True)
+def _reap():
+    yield
+    _gone_within(_SEEN, 0.0)
+    _SEEN.clear()
+
+
 def _workers(p, n: int, *, spawned: bool = False, within: float = 240.0) -> list:
     """The child processes of ``p`` once ``n`` of them run jobs (``spawned``: counted among those started
     by ``multiprocessing``'s spawn, not its resource tracker), and a moment more."""
@@ -74,7 +85,9 @@ def _workers(p, n: int, *, spawned: bool = False, within: float = 240.0) -> list
             count = []
         if len(count) >= n:
             time.sleep(0.5)
-            return proc.children(recursive=True)
+            kids = proc.children(recursive=True)
+            _SEEN.extend(kids)
+            return kids
         time.sleep(0.05)
     if p.poll() is None:
         p.kill()
