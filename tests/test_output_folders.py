@@ -148,6 +148,20 @@ def test_interrupt_while_rendering_the_report_keeps_the_results(tmp_path, monkey
     assert (out / "results.json").is_file() and (out / MARKER).is_file()
 
 
+def test_sigterm_while_rendering_the_report_keeps_the_results(tmp_path, monkeypatch, capsys):
+    import tolerance.report.render as render
+    from tolerance.simulation.lifeline import Terminated
+
+    def terminated(*a, **k):
+        raise Terminated(signal.SIGTERM)
+
+    monkeypatch.setattr(render, "write_report", terminated)
+    out = tmp_path / "r"
+    assert main(["run", str(STUDY_FILE), "--samples", "2000", "--no-progress", "-q", "-o", str(out)]) == 143
+    assert "report not written (terminated while rendering it)" in capsys.readouterr().err
+    assert (out / "results.json").is_file() and (out / MARKER).is_file()
+
+
 @pytest.mark.parametrize("command", [
     ["run", str(STUDY_FILE), "--samples", "2000"],
     ["sensitivity", str(ROOT / "studies" / "zhou2022-sensitivity.toml"), "--method", "morris", "--samples", "4"],

@@ -455,7 +455,7 @@ def _cmd_sensitivity(args) -> int:
     print(_path(out) if args.quiet else result.summary(top=args.top))
     if not args.quiet:
         print(f"\nresults written to {_path(out)}/ (wall time {result.timing['total']:.1f} s, seed {result.setup.seed})")
-    return _report_failed(out, errors) if errors else 0
+    return _report_failed(args, out, errors) if errors else 0
 
 
 def _refuse_drawn_overrides(args, su) -> None:
@@ -493,8 +493,11 @@ def _render_report(args, out, errors: list[str]) -> None:
 
     try:
         write_report(out)
-    except KeyboardInterrupt:  # the results are saved: keep them, skip the report
-        errors.append(_INTERRUPTED)
+    except KeyboardInterrupt as exc:  # the results are saved: keep them, skip the report
+        from .simulation.lifeline import Terminated
+
+        errors.append(f"{exc.word} while rendering it" if isinstance(exc, Terminated) else _INTERRUPTED)
+        args.report_status = exc.exit_status if isinstance(exc, Terminated) else 130
     except Exception as exc:  # the results must survive a failed report
         if args.debug:
             import traceback
@@ -506,12 +509,12 @@ def _render_report(args, out, errors: list[str]) -> None:
 _INTERRUPTED = "interrupted while rendering it"
 
 
-def _report_failed(out, errors) -> int:
-    """One line: the report is missing, the results are kept, and how to render it again; 130 when
-    it was interrupted, else 1."""
+def _report_failed(args, out, errors) -> int:
+    """One line: the report is missing, the results are kept, and how to render it again; the exit
+    status is 1, or what :func:`_render_report` set for a signal (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
     print(escape_controls(f"error: report not written ({errors[0]}); the results are saved in {out}/; "
                           f"re-render with: tolerance report {out}", keep=""), file=sys.stderr)
-    return 130 if errors[0] == _INTERRUPTED else 1
+    return getattr(args, "report_status", 1)
 
 
 def _cmd_validate(args) -> int:
@@ -553,7 +556,7 @@ def _finish(args, out, result, errors: list[str], verdict: str, tail: str = "") 
         print(result.summary())
         print(f"\nresults written to {_path(out)}/{tail}")
     if errors:
-        return _report_failed(out, errors)
+        return _report_failed(args, out, errors)
     return 3 if args.check and not result.passed else 0
 
 
@@ -604,7 +607,7 @@ def _cmd_diff(args) -> int:
     print(_path(out) if args.quiet else result.summary())
     if not args.quiet:
         print(f"\nresults written to {_path(out)}/")
-    return _report_failed(out, errors) if errors else 0
+    return _report_failed(args, out, errors) if errors else 0
 
 
 def _cmd_report(args) -> int:
@@ -662,7 +665,7 @@ def _cmd_run(args) -> int:
     _render_report(args, out, errors)  # the folder is in place: the results never wait on the report
     if errors:
         print(result.summary() if not args.quiet else _path(out))
-        return _report_failed(out, errors)
+        return _report_failed(args, out, errors)
     if args.quiet:
         print(_path(out))
     else:
