@@ -15,6 +15,8 @@ from tolerance.study.study_file import load_study
 # at its exit; tests/test_aot_kernel.py turns it on with a kernel cache of its own.
 os.environ["TOLERANCE_KERNEL_CACHE"] = tempfile.mkdtemp(prefix="tolerance-kernels-")
 os.environ.setdefault("TOLERANCE_AOT", "0")
+# The user's key that signs the report's figure cache (tolerance.report.user_key): never the user's own.
+os.environ["TOLERANCE_FIGURE_KEY"] = os.path.join(tempfile.mkdtemp(prefix="tolerance-key-"), "figure-cache.key")
 
 ROOT = Path(__file__).resolve().parents[1]
 

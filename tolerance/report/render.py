@@ -4,7 +4,9 @@ A report is built from what a results folder saved, never by recomputing: the
 accuracy report of a run folder (with optional sensitivity and validation
 sections), or the stand-alone report of a sensitivity or validation folder. Figures
 are matplotlib SVG files written to ``figures/`` beside the report and embedded as
-vector graphics.
+vector graphics. The PDF renderer reads those figures and nothing else
+(:mod:`tolerance.report.url_fetcher`); ``figures/`` must be a real folder, and every
+write replaces a planted link rather than following it (:mod:`tolerance.report.folder_files`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from .allocation import allocation_context, allocation_figures, check_allocation
 from .combined import page_one
 from .diff import render_diff_html
 from .figure_cache import MANIFEST, FigureCache
+from .folder_files import SAFE_NAME, check_figures_dir
 from .provenance import provenance_rows
 from .sensitivity import check_sensitivity, sensitivity_context, sensitivity_figures
 from .templates import TEMPLATE, render_template
@@ -171,6 +174,8 @@ def write_report(
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     out = Path(out_dir) if out_dir is not None else run_dir
+    check_figures_dir(run_dir / FIGURES)  # before the cache reads from it
+    check_figures_dir(out / FIGURES)
     shown = Path(shown_as) if shown_as is not None else run_dir
     combined = sensitivity is not None or validation is not None
     cache = None
@@ -202,13 +207,7 @@ def write_report(
         text, figs = render_html(run, report_date=report_date, sensitivity=sens, validation=val, cache=cache,
                                  sensitivity_path=Path(sensitivity) if sensitivity is not None else None,
                                  validation_path=Path(validation) if validation is not None else None)
-    fig_dir = out / FIGURES
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    for name, svg in figs:
-        if cache is None or name not in cache.hits or fig_dir != run_dir / FIGURES:
-            atomic_write_text(fig_dir / name, svg)
-    if cache is not None:
-        atomic_write_text(fig_dir / MANIFEST, cache.manifest)
+    _write_figures(out / FIGURES, run_dir / FIGURES, figs, cache)
     written = {}
     # a report with sections named on the command line is written beside the plain one
     pdf_name, html_name = (COMBINED_PDF, COMBINED_HTML) if combined else (REPORT_PDF, REPORT_HTML)
@@ -217,14 +216,30 @@ def write_report(
         written["html"] = out / html_name
     if pdf:
         try:
-            import weasyprint
+            from .url_fetcher import render_pdf
         except (ImportError, OSError) as exc:  # OSError: pango/cairo libraries missing
             raise ReportError(
                 f"PDF rendering needs weasyprint and its system libraries (pango): {exc}; "
                 "use --html for an HTML report"
             ) from None
-        data = weasyprint.HTML(string=text, base_url=str(out.resolve()) + "/").write_pdf()
+        data = render_pdf(text, out, str(shown / html_name), [f"{FIGURES}/{name}" for name, _ in figs])
         atomic_write_bytes(out / pdf_name, data)
         written["pdf"] = out / pdf_name
     written["seconds"] = time.perf_counter() - t0
     return written
+
+
+def _write_figures(fig_dir: Path, cache_dir: Path, figs: list, cache: FigureCache | None) -> None:
+    """Write the figures (each atomically: a link planted under a figure's name is replaced, not
+    followed) and the cache's manifest into ``fig_dir``, a real folder; a figure the cache took
+    from ``cache_dir`` unchanged is not rewritten there."""
+    check_figures_dir(fig_dir)
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    check_figures_dir(fig_dir)
+    for name, svg in figs:
+        if not SAFE_NAME.fullmatch(name):  # pragma: no cover - every name is made by figure_file or fixed
+            raise ReportError(f"report: figure file name {name!r} is not a safe name")
+        if cache is None or name not in cache.hits or fig_dir != cache_dir:
+            atomic_write_text(fig_dir / name, svg)
+    if cache is not None:
+        atomic_write_text(fig_dir / MANIFEST, cache.manifest)

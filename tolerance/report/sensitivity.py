@@ -11,6 +11,7 @@ from ..errors import ReportError
 from ..quantities import OUTPUTS, output_label
 from ..summaries.sensitivity_numbers import clip_note, index_cell, reliability_text, reliable, sig3
 from . import sensitivity_figures as F
+from .folder_files import figure_file
 from .formatting import kv
 from .plotting import to_svg
 
@@ -269,26 +270,25 @@ def sensitivity_figures(sens: dict) -> list[tuple[str, str, str, str]]:
     labels = input_labels(sens)
     out = []
     for mode, per in sens["modes"].items():
-        safe = mode.replace("/", "_")
         shown = F.shown_outputs(per)
         if not shown:
             continue
         left = [_OUT[o][0] for o, e in per.items() if not e.get("constant") and not reliable(e)]
         skipped = f" Not shown, being unreliable: {', '.join(left)}." if left else ""
         if sens["method"] == "sobol":
-            out.append((f"sobol_{safe}.svg", f"Sobol indices, {mode}",
+            out.append((figure_file("sobol", mode), f"Sobol indices, {mode}",
                         f"{mode}: total (dark) and first-order (light) Sobol indices of the top inputs with their "
                         f"{100 * sens['confidence']:g} % bootstrap intervals, within [0, 1] (estimates and intervals "
                         f"beyond are drawn clipped); diamonds: linear (RSS) shares.{skipped}",
                         to_svg(F.sobol_bars(mode, per, labels))))
             key = next(o for o in ("max_gap", "std_gap", *per) if o in shown)
-            out.append((f"convergence_{safe}.svg", f"Convergence, {mode}",
+            out.append((figure_file("convergence", mode), f"Convergence, {mode}",
                         f"{mode}: total indices of {_OUT[key][0]} at N/8, N/4, N/2 and N base samples, "
                         "with their intervals (shaded), within [0, 1].",
                         to_svg(F.convergence(mode, key, per[key], labels))))
         else:
             units = {o: (_OUT[o][1], _OUT[o][2]) for o in per}
-            out.append((f"morris_{safe}.svg", f"Morris μ*–σ, {mode}",
+            out.append((figure_file("morris", mode), f"Morris μ*–σ, {mode}",
                         f"{mode}: Morris μ* against σ per output, with μ*'s {100 * sens['confidence']:g} % bootstrap "
                         "interval; dotted: σ = μ*; the top 5 inputs are named where a label fits without covering "
                         "another (a crowded panel names fewer; the table lists every input). A panel whose σ axis is much "

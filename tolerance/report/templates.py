@@ -2,7 +2,9 @@
 
 Templates hold layout only and are rendered with :class:`jinja2.StrictUndefined`, so
 a value a template asks for and the context lacks is a
-:class:`~tolerance.errors.ReportError`, never a blank.
+:class:`~tolerance.errors.ReportError`, never a blank. Every string they print is clipped
+to a stated length (:mod:`tolerance.report.text_limits`): the ``finalize`` of the
+environment, and the filters ``title_text`` and ``cell_text`` for titles and table cells.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ReportError
+from .text_limits import CELL_LIMIT, TITLE_LIMIT, clip, finalize, long_cell, soft_breaks
 
 __all__ = ["template_dir", "environment", "render_template", "TEMPLATE"]
 
@@ -43,13 +46,19 @@ def template_dir() -> Path:
 def environment(folder: Path | None = None):
     import jinja2
 
-    return jinja2.Environment(
+    env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(folder or template_dir())),
         undefined=jinja2.StrictUndefined,
         autoescape=jinja2.select_autoescape(["html", "j2"]),
         trim_blocks=True,
         lstrip_blocks=True,
+        finalize=finalize,
     )
+    env.filters["title_text"] = lambda text: clip(text, TITLE_LIMIT)
+    env.filters["cell_text"] = lambda text: soft_breaks(clip(text, CELL_LIMIT))
+    env.filters["soft_breaks"] = soft_breaks
+    env.tests["long_cell"] = long_cell
+    return env
 
 
 def render_template(name: str, context: dict, folder: Path | None = None) -> str:

@@ -89,6 +89,9 @@ def read_distributions(path) -> dict[str, dict[str, SeriesCounts]]:
         doc = json.loads(gzip.decompress(path.read_bytes()).decode("utf-8"))
     except (OSError, EOFError, zlib.error, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataFileError(f"{path}: the distribution data cannot be read ({type(exc).__name__}: {exc})") from None
+    except RecursionError:  # nested beyond what Python's parser follows
+        raise DataFileError(f"{path}: the distribution data cannot be read (JSON nested too deeply); not a "
+                            "distributions file of tolerance") from None
     want = SCHEMA_VERSION[DISTRIBUTIONS]
     if not isinstance(doc, dict) or doc.get("kind") != "distributions":
         raise DataFileError(f"{path}: not a distributions file of tolerance")
@@ -114,6 +117,6 @@ def read_distributions(path) -> dict[str, dict[str, SeriesCounts]]:
                     int(s["n"]), float(s["min"]), float(s["max"]), float(s["top"]),
                     (int(ln["n"]), *(float("nan") if ln[k] is None else float(ln[k]) for k in ("mu", "sigma"))),
                     bins, counts, bits)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, RecursionError) as exc:
         raise DataFileError(f"{path}: not a distributions file of tolerance ({type(exc).__name__}: {exc})") from None
     return out

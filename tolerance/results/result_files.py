@@ -9,7 +9,10 @@ from ..errors import DataFileError
 from .folder import write_json
 from .names import SCHEMA_VERSION
 
-__all__ = ["write_result", "read_json", "read_result", "read_folder_result"]
+__all__ = ["write_result", "read_json", "read_result", "read_folder_result", "MAX_DEPTH", "json_problem"]
+
+#: The deepest nesting of a result file this tolerance reads (its own are at most about 8 deep).
+MAX_DEPTH = 64
 
 
 def write_result(folder: Path, name: str, content: dict) -> None:
@@ -24,11 +27,37 @@ def read_json(path: Path, command: str = "tolerance run") -> dict:
         raise DataFileError(f"{path}: not found; is {path.parent} a results folder of '{command}'?")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
+        problem = json_problem(data)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DataFileError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:  # nested beyond what Python's parser follows
+        problem = f"lists and objects nested more than {MAX_DEPTH} levels deep"
+    if problem is not None:
+        raise DataFileError(f"{path}: holds {problem}; not a results file of tolerance")
     if not isinstance(data, dict):
         raise DataFileError(f"{path}: not a results file of tolerance (a JSON object was expected)")
     return data
+
+
+def json_problem(data, limit: int = MAX_DEPTH) -> str | None:
+    """What makes parsed JSON ``data`` no result file of tolerance, whatever its keys: lists and
+    objects nested more than ``limit`` deep, or a string that is not Unicode text (a lone
+    surrogate, which JSON's ``\\ud800`` escapes can spell and no file can be written with);
+    None if neither. A walk with a stack of its own: no recursion, whatever the depth."""
+    stack = [(data, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, str):
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                return f"a string that is not Unicode text ({value[:40]!r})"
+        elif isinstance(value, (dict, list)):
+            if depth > limit:
+                return f"lists and objects nested more than {limit} levels deep"
+            items = [*value.keys(), *value.values()] if isinstance(value, dict) else value
+            stack.extend((v, depth + 1) for v in items)
+    return None
 
 
 def read_result(path: Path, command: str, required: tuple[str, ...] = (), kind: str | None = None) -> dict:

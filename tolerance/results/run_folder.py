@@ -176,6 +176,18 @@ def read_samples(run_dir):
         raise DataFileError(f"{run_dir}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
 
+def _rig_copy(path: Path) -> dict:
+    """The run's copy of its rig file as a TOML table ({} if there is none); a broken one is a DataFileError."""
+    if not path.is_file():
+        return {}
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise DataFileError(f"{path}: not a rig file ({exc})") from None
+    except RecursionError:
+        raise DataFileError(f"{path}: nested too deeply to be a rig file") from None
+
+
 def load_run(run_dir) -> RunFolder:
     """Read a results folder written by ``tolerance run``."""
     run_dir = Path(run_dir)
@@ -186,9 +198,11 @@ def load_run(run_dir) -> RunFolder:
     provenance = read_json(run_dir / PROVENANCE)
     if not (run_dir / STUDY).is_file():
         raise DataFileError(f"{run_dir / STUDY}: not found; the report needs the run's resolved study")
-    study = load_study(run_dir / STUDY)
-    rig_path = run_dir / RIG
-    rig_raw = tomllib.loads(rig_path.read_text(encoding="utf-8")) if rig_path.is_file() else {}
+    try:
+        study = load_study(run_dir / STUDY)
+    except RecursionError:  # nested beyond what the TOML parser follows
+        raise DataFileError(f"{run_dir / STUDY}: nested too deeply to be a study file") from None
+    rig_raw = _rig_copy(run_dir / RIG)
     found = samples_file(run_dir)
     if found is not None:
         need = [f"{m}.{index_field(i)}" for m in results["modes"] for i in INDEXES]
