@@ -676,7 +676,7 @@ def _ok_inputs():
 BAD = [
     ("non-positive tolerance", lambda: Input("a", 0.0, 0.0, cost=Cost.reciprocal(1)), r"input 'a': tolerance must be"),
     ("negative tolerance", lambda: Input("a", 0.0, -0.1), r"input 'a': tolerance must be"),
-    ("NaN tolerance", lambda: Input("a", 0.0, float("nan")), r"input 'a': tolerance must be a number"),
+    ("NaN tolerance", lambda: Input("a", 0.0, float("nan")), r"input 'a': tolerance=nan: must be a number, not NaN"),
     ("bounds exclude the start", lambda: Input("a", 0.0, 0.1, bounds=(0.2, 1.0)), r"input 'a'.*exclude the start"),
     ("bounds reversed", lambda: Input("a", 0.0, 0.1, bounds=(1.0, 0.5)), r"input 'a': bounds must satisfy"),
     ("bad distribution", lambda: Input("a", 0.0, 0.1, distribution="beta"), r"input 'a': distribution"),
@@ -721,7 +721,7 @@ BAD = [
     ("requirement mixed", lambda: Requirement(std_max=0.1, upper=3), r"either std_max or limits"),
     ("not a requirement", lambda: allocate(stack, _ok_inputs(), {"std_max": 0.1}), r"requirement must be a Requirement"),
     ("bad verify_samples", lambda: allocate(stack, _ok_inputs(), Requirement(std_max=0.05), verify_samples=0),
-     r"verify_samples must be an integer >= 2"),
+     r"verify_samples=0: must be a whole number ≥ 1000 and ≤ 100_000_000"),
     ("negative seed", lambda: allocate(stack, _ok_inputs(), Requirement(std_max=0.05), seed=-1), r"seed must be"),
     ("zero sensitivity, no upper bound", lambda: allocate(lambda X: X[:, 0] + X[:, 1], _ok_inputs(),
                                                           Requirement(std_max=0.05)),

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import ArgumentError, ToleranceError
+from .limits import CRN_SAMPLES, RUN_SAMPLES, TARGETS, VERIFY_SAMPLES
 from .quantities import check_seed
 
 __all__ = ["main"]
@@ -53,16 +54,28 @@ def _bounded(upper: int, what: str):
 
 #: Most worker processes, compiled-kernel threads and rotors per chunk.
 _MAX_WORKERS, _MAX_THREADS, _MAX_CHUNK = 256, 1024, 10**7
-#: Most rotors of a run (the study files' limit of study.samples, docs/study-files.md#ranges).
-_MAX_SAMPLES = 10**10
+
+
+def _count(limit):
+    """A whole number within ``limit`` (:mod:`tolerance.limits`), refused in the words the study file
+    and the Python API use for it: ``must be a whole number ≥ 100 and ≤ 10_000_000 (…); got 10000001``."""
+    def parse(text: str) -> int:
+        try:
+            value = _whole(text)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{limit.rule}; got {_shown(text)}") from None
+        if not limit.holds(value):
+            raise argparse.ArgumentTypeError(f"{limit.rule}; got {_shown(value)[1:-1]}")
+        return value
+
+    return parse
 
 
 def _samples(text: str) -> int:
+    """Rotors of a run (the study files' limit of study.samples, docs/study-files.md#ranges)."""
     value = _whole(text)
-    if not 2 <= value <= _MAX_SAMPLES:
-        raise argparse.ArgumentTypeError(
-            f"must be a whole number ≥ 2 and ≤ {_MAX_SAMPLES:_} (statistics need two rotors); "
-            f"got {_shown(value)[1:-1]}")
+    if not RUN_SAMPLES.holds(value):
+        raise argparse.ArgumentTypeError(f"{RUN_SAMPLES.rule}; got {_shown(value)[1:-1]}")
     return value
 
 
@@ -77,7 +90,7 @@ def _samples_or_auto(text: str) -> int | str:
         return _samples(text)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"must be a whole number ≥ 2 and ≤ {_MAX_SAMPLES:_}, or auto (the study's [adaptive] rule, "
+            f"must be a whole number ≥ 2 and ≤ {RUN_SAMPLES.hi:_}, or auto (the study's [adaptive] rule, "
             f"docs/study-files.md#adaptive); got {_shown(text)}") from None
 
 
@@ -118,12 +131,16 @@ def _cluster(text: str):
 
 
 def _rates(text: str) -> tuple[float, ...]:
+    """Target rates of a trade-off: in (0, 1), distinct, at most :data:`~tolerance.limits.TARGETS`."""
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be rates in (0, 1) separated by commas; got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be rates in (0, 1) separated by commas; got {_shown(text)}") from None
     if not values or not all(0 < v < 1 for v in values):
-        raise argparse.ArgumentTypeError(f"must be rates in (0, 1) separated by commas; got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be rates in (0, 1) separated by commas; got {_shown(text)}")
+    problem = TARGETS.problem(values)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
     return values
 
 
@@ -362,8 +379,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("study", type=Path, help="study file with an [allocation] table (TOML)")
     ap.add_argument("-o", "--output", type=Path, metavar="DIR",
                     help="output folder (default runs/<study>-allocation-<UTC time>)")
-    ap.add_argument("--samples", type=_positive_int, metavar="N", help="CRN dockings of the optimiser (overrides the study)")
-    ap.add_argument("--verify-samples", type=_positive_int, metavar="N",
+    ap.add_argument("--samples", type=_count(CRN_SAMPLES), metavar="N",
+                    help="CRN dockings of the optimiser (overrides the study)")
+    ap.add_argument("--verify-samples", type=_count(VERIFY_SAMPLES), metavar="N",
                     help="fresh dockings of the verification (overrides the study)")
     ap.add_argument("--seed", type=_seed, metavar="S", help="random seed (overrides the study)")
     ap.add_argument("--targets", type=_rates, metavar="R,R,...",

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __all__ = ["ToleranceError", "ArgumentError", "StudyFileError", "DataFileError", "OutputExistsError", "OutputError", "ReportError",
            "AllocationError", "InfeasibleRequirementError", "InverseKinematicsError", "PairingError",
-           "ClusterError", "ClusterArgumentError"]
+           "ClusterError", "ClusterArgumentError", "AllocationArgumentError"]
 
 
 class ToleranceError(Exception):
@@ -103,3 +103,18 @@ class ClusterError(ToleranceError, ValueError):
 class ClusterArgumentError(ClusterError, ArgumentError):
     """A ``cluster=`` (``--cluster``), ``workers=`` or ``threads=`` value that a Dask cluster
     cannot take: both a :class:`ClusterError` and an :class:`ArgumentError`."""
+
+
+class AllocationArgumentError(AllocationError, ArgumentError):
+    """A bad argument of the allocation API (``allocate(samples=10**12)``, ``Input(tolerance="0.05")``):
+    both an :class:`AllocationError` and an :class:`ArgumentError`. ``where`` (optional) names what the
+    argument belongs to: ``input 'hub': tolerance='0.05': must be a number, not a string``."""
+
+    def __init__(self, argument: str, value, reason: str, where: str | None = None):
+        ArgumentError.__init__(self, argument, value, reason)
+        self.where = where
+        if where:
+            self.args = (f"{where}: {self.args[0]}",)
+
+    def __reduce__(self):  # a worker process sends it back pickled: rebuild it from its parts
+        return type(self), (self.argument, self.value, self.reason, self.where)

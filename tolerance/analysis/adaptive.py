@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import StudyFileError
 from ..quantities import INDEXES, index_field
 from ..simulation.random import RNG_BLOCK
+from ..study.overrides import attribute_to_overrides
 from ..study.spec import Study
 from .estimators import normal_quantile, wilson_interval
 
@@ -162,14 +163,28 @@ def plan_for(study: Study) -> AdaptivePlan:
     m = block_size(study.confidence, spec.block_rotors)
     max_blocks = spec.max_samples // m
     if max_blocks < 2:
-        raise StudyFileError(where, "adaptive.max_samples",
-                             f"must be ≥ 2 adaptive blocks of M = {m:,} rotors ({2 * m:,}; the procedure compares "
-                             f"at least two blocks, JCGM 101 7.9.4 f); got {spec.max_samples}")
+        raise attribute_to_overrides(_two_blocks_error(study, m, j), study.overrides, study.override_labels)
     return AdaptivePlan(
         significant_digits=spec.significant_digits, coverage=study.confidence, trials_j=j, block_rotors=m,
         max_blocks=max_blocks, max_samples=spec.max_samples, qualified_half_width=spec.qualified_half_width,
         upper_limit=study.upper_limit, threshold=study.threshold, requested_block_rotors=spec.block_rotors,
     )
+
+
+def _two_blocks_error(study: Study, m: int, j: int) -> StudyFileError:
+    """The cap ``adaptive.max_samples`` holds fewer than two blocks of M = ``m`` rotors: the error of
+    adaptive.block_rotors if it was given and a smaller block fits (it is the size that is too large),
+    else of adaptive.max_samples."""
+    spec, where = study.adaptive, study.path or "<study>"
+    top = (spec.max_samples // 2) // RNG_BLOCK * RNG_BLOCK  # the largest block_rotors whose M fits twice
+    if spec.block_rotors is not None and top >= j:
+        return StudyFileError(where, "adaptive.block_rotors",
+                              f"must be ≤ {top:,} so that adaptive.max_samples = {spec.max_samples:,} holds two "
+                              f"blocks (a block is whole random blocks of {RNG_BLOCK:,} rotors; the procedure "
+                              f"compares at least two, JCGM 101 7.9.4 f); got {spec.block_rotors}")
+    return StudyFileError(where, "adaptive.max_samples",
+                          f"must be ≥ 2 adaptive blocks of M = {m:,} rotors ({2 * m:,}; the procedure compares "
+                          f"at least two blocks, JCGM 101 7.9.4 f); got {spec.max_samples}")
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ArgumentError
+from ..limits import ITERATIONS, MODE_RULE
 from .ik import least_squares_solve
 from .kinematics import PARAMETERS, apply_inverse_adjoint, exp_se3, inverse_transform, vee
 from .rig import Rig
@@ -78,10 +80,16 @@ _MODE_RE = re.compile(r"^(none|I|II-([1-9][0-9]*))$")
 
 
 def parse_mode(name: str) -> Mode:
-    """``"none"``, ``"I"``, ``"II-1"``, ``"II-2"``, … → :class:`Mode`."""
-    m = _MODE_RE.match(name)
-    if not m:
-        raise ValueError(f'mode must be "none", "I" or "II-K" with K ≥ 1 iterations; got "{name}"')
+    """``"none"``, ``"I"``, ``"II-1"``, ``"II-2"``, … ``"II-100"`` → :class:`Mode`.
+
+    Anything else, and K beyond :data:`~tolerance.limits.ITERATIONS`, is an
+    :class:`~tolerance.errors.ArgumentError` (``mode='II-1000': must be …``; a study file
+    quotes its reason after the field)."""
+    m = _MODE_RE.match(name) if isinstance(name, str) else None
+    # K is read only when it can be within the limit (a K of 5,000 digits is not an int to parse)
+    if not m or (m.group(2) and not (len(m.group(2)) <= len(str(ITERATIONS.hi))
+                                     and ITERATIONS.holds(int(m.group(2))))):
+        raise ArgumentError("mode", name, MODE_RULE)
     if m.group(2):
         return Mode(name, "II", int(m.group(2)))
     return Mode(name, name)

@@ -28,7 +28,7 @@ from ..errors import StudyFileError
 from .schema import printable
 
 __all__ = ["Override", "parse_override", "parse_overrides", "apply_overrides", "attribute", "flatten",
-           "label_of", "RIG_PREFIX", "SET_OPTION"]
+           "label_of", "attribute_to_overrides", "RIG_PREFIX", "SET_OPTION"]
 
 #: Keys under this prefix address the rig file the study names.
 RIG_PREFIX = "rig"
@@ -208,6 +208,18 @@ def attribute(exc: StudyFileError, fields: dict, prefix: str = "", others=(), no
         return exc
     given = printable(" ".join([*fields, *others]), 200)
     return StudyFileError(exc.path, exc.field, f"{exc.reason} (with {given})")
+
+
+def attribute_to_overrides(exc: StudyFileError, texts, labels) -> StudyFileError:
+    """``exc``, an error of a loaded study's value found after loading (e.g. by the adaptive rule), as
+    :func:`attribute` names it: by the study override (``texts``, named by ``labels``: a study's
+    ``overrides`` and ``override_labels``) that set the value, or noting the overrides it was found with."""
+    fields = {}
+    for text, label in zip(texts, labels, strict=False):
+        ov = parse_override(text)
+        if ov.file == "study":
+            fields[label] = ov.field
+    return attribute(exc, fields)
 
 
 def _label(items: list, i: int):

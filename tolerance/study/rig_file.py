@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag
 
 from ..errors import StudyFileError
+from ..limits import NAME, NOTE, TITLE
 from ..model.kinematics import PARAMETERS, Chain
 from ..model.rig import DriveModel, Rig
 from ..quantities import UNITS, joint_kind, parameter_kind
@@ -44,7 +45,7 @@ def _pair(item):
 
 
 class _LinkSpec(Strict):
-    joint: str = Field(min_length=1)
+    joint: schema.text(NAME, min_length=1)
     type: Literal["revolute", "prismatic"]
     theta_deg: _ANGLE
     d_mm: _LENGTH
@@ -107,13 +108,13 @@ class _Precision(Strict):
 
 
 class _DirectDrive(_Precision):
-    name: str = Field(min_length=1)
+    name: schema.text(NAME, min_length=1)
     kind: Literal["direct"] = "direct"
     joint: str
 
 
 class _ElevatorPair(_Precision):
-    name: str = Field(min_length=1)
+    name: schema.text(NAME, min_length=1)
     kind: Literal["elevator_pair"]
     translation_joint: str
     pitch_joint: str
@@ -133,9 +134,9 @@ class _DriveModelSpec(Strict):
 
 
 class _RigMeta(Strict):
-    name: str = Field(min_length=1)
-    title: str = ""
-    reference: str = ""
+    name: schema.text(NAME, min_length=1)
+    title: schema.text(TITLE) = ""
+    reference: schema.text(NOTE) = ""
 
 
 class _RigFile(Strict):
@@ -283,6 +284,6 @@ def _rig_from_dict(raw: dict, path: Path) -> Rig:
         drives=drives,
         limits=limits,
         source=str(path),
-        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        sha256=hashlib.sha256(schema.read_regular(path)).hexdigest(),
         reference=spec.rig.reference,
     )

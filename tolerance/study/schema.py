@@ -11,7 +11,9 @@ rule and the offending value, on one line.
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any
@@ -20,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, WrapValidato
 from pydantic_core import PydanticCustomError
 
 from ..errors import StudyFileError
+from ..limits import TOML_BYTES
 from ..quantities import UNITS
 
 #: Tags of discriminated unions; pydantic puts them in error locations, we drop them.
@@ -89,6 +92,8 @@ def range_text(*, ge=None, gt=None, le=None, lt=None, unit: str | None = None) -
         parts.append(f"< {fmt_number(lt)}")
     if le is not None:
         parts.append(f"≤ {fmt_number(le)}")
+    if len(parts) == 1:  # one-sided: the other side is not infinity (``must be finite and ≥ 0``, not "≥ 0; got inf")
+        parts.insert(0, "finite")
     text = "must be " + " and ".join(parts) if parts else "must be a finite number"
     return text + (f" ({unit})" if unit else "")
 
@@ -116,6 +121,20 @@ def bounded(*, ge=None, gt=None, le=None, lt=None, unit: str | None = None, inte
     if integer:
         return Annotated[int, Field(**bounds, description=rule), WrapValidator(check)]
     return Annotated[float, Field(**bounds, allow_inf_nan=False, description=rule), WrapValidator(check)]
+
+
+def text(limit, **field):
+    """A string of at most ``limit.longest`` characters (a :class:`~tolerance.limits.Text`), as a pydantic
+    type; ``field`` are further :class:`~pydantic.Field` constraints (``min_length``, ``pattern``). A longer
+    one is one error that states its length and the limit: ``must be at most 200 characters (…); got 100,000``."""
+
+    def check(value, handler):
+        problem = limit.problem(value) if isinstance(value, str) else None
+        if problem is not None:  # before the pattern: its length is what is wrong
+            raise ValueError(problem)
+        return handler(value)
+
+    return Annotated[str, Field(**field), WrapValidator(check)]
 
 
 def in_range(value, lo: float, hi: float) -> bool:
@@ -187,18 +206,55 @@ def field_path(loc) -> str:
     return out
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file, reporting a missing file or a syntax error as StudyFileError."""
+#: What a path that is not a regular file is, by its stat mode.
+_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def not_regular(mode: int) -> str | None:
+    """``"a FIFO"``, ``"a character device"``, … for a stat mode that is not a regular
+    file or a directory; None for a regular file."""
+    if stat.S_ISREG(mode):
+        return None
+    return next((what for test, what in _KINDS if test(mode)), "not a regular file")
+
+
+def read_regular(path) -> bytes:
+    """The bytes of a regular file of at most :data:`~tolerance.limits.TOML_BYTES`, read without ever
+    blocking: it is opened non-blocking and checked before it is read (a FIFO, ``/dev/zero`` or a
+    directory is an error, never a read that waits or does not end). StudyFileError if not."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise StudyFileError(path, None, "file not found") from None
     except IsADirectoryError:
         raise StudyFileError(path, None, "is a directory, not a TOML file") from None
-    except UnicodeDecodeError as exc:
-        raise StudyFileError(path, None, f"not UTF-8 text ({printable(exc, 200)})") from None
     except OSError as exc:
         raise StudyFileError(path, None, f"cannot be read ({printable(exc, 200)})") from None
+    with os.fdopen(fd, "rb") as fh:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise StudyFileError(path, None, "is a directory, not a TOML file")
+        kind = not_regular(info.st_mode)
+        if kind is not None:
+            raise StudyFileError(path, None, f"is {kind}, not a regular file; give the path of a TOML file")
+        if info.st_size > TOML_BYTES:
+            raise StudyFileError(path, None, f"is {info.st_size:,} bytes; a study or rig file must be at most "
+                                             f"{TOML_BYTES:,} bytes (16 MiB)")
+        try:
+            return fh.read(TOML_BYTES + 1)
+        except OSError as exc:
+            raise StudyFileError(path, None, f"cannot be read ({printable(exc, 200)})") from None
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file (:func:`read_regular`), reporting a missing file, one that is not a regular
+    file or a syntax error as StudyFileError."""
+    data = read_regular(path)
+    try:
+        text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # newlines as text mode reads them
+    except UnicodeDecodeError as exc:
+        raise StudyFileError(path, None, f"not UTF-8 text ({printable(exc, 200)})") from None
     try:
         return tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits

@@ -8,17 +8,19 @@ files. The ``[sensitivity]`` and ``[validation]`` tables become the frozen
 from __future__ import annotations
 
 import copy
+import operator
 import secrets
 from dataclasses import dataclass, field, replace
 
 from ..errors import ArgumentError
+from ..limits import RUN_SAMPLES
 from ..model.compensation import Compensation, Mode
 from ..model.rig import Rig
 from ..model.scenario import ModelOptions, Scenario
 from ..quantities import check_seed
 
-#: Most rotors of a run (whether they fit in memory is checked when the run starts).
-MAX_SAMPLES = 10**10
+#: Most rotors of a run (:data:`tolerance.limits.RUN_SAMPLES`; whether they fit in memory is checked when the run starts).
+MAX_SAMPLES = RUN_SAMPLES.hi
 #: ``samples = "auto"``: the number of rotors is chosen by the adaptive procedure (methods §6.6).
 AUTO = "auto"
 
@@ -171,10 +173,8 @@ class Study:
 
     def with_overrides(self, *, samples: int | str | None = None, seed: int | None = None) -> Study:
         """A copy with ``samples`` (a number, or ``"auto"``) and/or ``seed`` replaced (command-line overrides)."""
-        whole = isinstance(samples, int) and not isinstance(samples, bool)
-        if samples is not None and samples != AUTO and not (whole and 2 <= samples <= MAX_SAMPLES):
-            raise ArgumentError("samples", samples, f"must be a whole number ≥ 2 and ≤ {MAX_SAMPLES:_} (statistics "
-                                f"need two rotors), or \"{AUTO}\"")
+        if samples is not None and samples != AUTO and not RUN_SAMPLES.holds(samples):
+            raise ArgumentError("samples", samples, f'{RUN_SAMPLES.rule}, or "{AUTO}"')
         if seed is not None:
             try:
                 check_seed(seed)
@@ -182,7 +182,7 @@ class Study:
                 raise ArgumentError("seed", seed, str(exc)) from None
         return replace(
             self,
-            samples=self.samples if samples is None else samples if samples == AUTO else int(samples),
+            samples=self.samples if samples is None else samples if samples == AUTO else operator.index(samples),
             seed=self.seed if seed is None else int(seed),
         )
 

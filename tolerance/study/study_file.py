@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import stat
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Literal
@@ -19,7 +20,8 @@ import numpy as np
 from pydantic import Field, ValidationError, WrapValidator, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from ..errors import StudyFileError
+from .. import limits
+from ..errors import ArgumentError, StudyFileError
 from ..model.compensation import Compensation, parse_mode
 from ..model.docking import MeasuringCircle
 from ..model.scenario import ModelOptions, Scenario
@@ -75,10 +77,10 @@ _SAMPLES = Annotated[_b(ge=2, le=MAX_SAMPLES, integer=True,
 
 
 class _StudyMeta(Strict):
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
-    title: str = ""
-    description: str = ""
-    rig: str = Field(min_length=1)
+    name: schema.text(limits.NAME, min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    title: schema.text(limits.TITLE) = ""
+    description: schema.text(limits.DESCRIPTION) = ""
+    rig: schema.text(limits.PATH, min_length=1)
     samples: _SAMPLES = 100_000
     seed: _SEED | None = None
     threshold_mm: _b(gt=0, le=1000, unit="mm") = 0.08
@@ -125,11 +127,16 @@ class _Errors(Strict):
 
 
 def _check_modes(v: list[str]) -> list[str]:
-    """Every name parses as a mode ("none", "I", "II-K"); none repeats."""
+    """Every name parses as a mode ("none", "I", "II-K" with K within its limit); none repeats, and
+    the list is not longer than :data:`~tolerance.limits.MODES`."""
     for name in v:
-        parse_mode(name)
-    if len(set(v)) != len(v):
-        raise ValueError("modes must not repeat")
+        try:
+            parse_mode(name)
+        except ArgumentError as exc:
+            raise ValueError(f'{exc.reason}; got "{schema.printable(name)}"') from None
+    problem = limits.MODES.problem(v)
+    if problem is not None:
+        raise ValueError(problem)
     return v
 
 
@@ -159,7 +166,7 @@ _OUTPUTS = Literal["max_gap", "std_gap", "pass", "axial", "tilt_x", "tilt_y"]
 class _SensInput(Strict):
     """One uncertain input of a sensitivity study: a D-H parameter error and its tolerance ±t."""
 
-    parameter: str = Field(min_length=1)
+    parameter: schema.text(limits.NAME, min_length=1)
     distribution: _DISTRIBUTIONS | None = None
     k: _K | None = None
     #: ±t ≤ 10 mm or ≤ 1°, as for a rig's static errors
@@ -207,7 +214,7 @@ _CRITERIA = Literal["deviation", "decline", "qualified", "equivalence", "ks", "a
 class _Validation(Strict):
     """Acceptance criteria of an experiment-vs-simulation validation (docs/validation.md)."""
 
-    reference_group: str = "none"
+    reference_group: schema.text(limits.NAME) = "none"
     criteria: list[_CRITERIA] = Field(default=["deviation", "decline", "qualified"], min_length=1)
     indexes: list[Literal["max_gap", "std_gap"]] = Field(default=["max_gap", "std_gap"], min_length=1)
     deviation_max: _b(gt=0, le=10) = 0.20
@@ -226,13 +233,28 @@ class _Validation(Strict):
         return v
 
 
+def _count(limit: limits.Count):
+    """A whole number within ``limit`` (:mod:`tolerance.limits`), stated in its words."""
+    return _b(ge=limit.lo, le=limit.hi, integer=True, text=limit.rule)
+
+
+#: Each cost model's formula (t in the entry's unit) and the coefficients it uses.
+_COST_FORMS = {"reciprocal": "A + B/t", "reciprocal_power": "A + B/t^k", "exponential": "A·e^(−B·t)"}
+_COEFFICIENTS = {"reciprocal": ("A", "B"), "reciprocal_power": ("A", "B", "k"), "exponential": ("A", "B")}
+
+
+def _uses(cost: str | None, key: str) -> bool:
+    """Whether the cost model ``cost`` (None: none) has the coefficient ``key``."""
+    return key in _COEFFICIENTS.get(cost, ())
+
+
 #: Coefficients A and B of an allocation cost (cost units; any finite scale up to this).
 MAX_COST = 1e15
 _ALLOC_UNITS = Literal["um", "mm", "arcsec", "deg", "urad", "rad"]
 
 
 class _AllocVariable(Strict):
-    select: str = Field(min_length=1)
+    select: schema.text(limits.NAME, min_length=1)
     unit: _ALLOC_UNITS
     cost: Literal["reciprocal_power", "reciprocal", "exponential"] | None = None
     A: _b(ge=0, le=MAX_COST) = 0.0
@@ -254,6 +276,16 @@ class _AllocVariable(Strict):
                     "key": key, "value": self.bounds if key == "bounds" else self.start})
         if self.cost is not None and self.B is None:
             raise ValueError(f"cost {self.cost!r} needs its coefficient B")
+        unused = [k for k in ("A", "B", "k") if k in self.model_fields_set and not _uses(self.cost, k)]
+        if unused:  # a coefficient that would be ignored: the inputs would be fixed, or costed otherwise
+            keys = " and ".join(unused)
+            what = f"coefficient{'s' if len(unused) > 1 else ''} {keys}"
+            if self.cost is None:
+                raise ValueError(f'{what} given without cost; give cost = "reciprocal", "reciprocal_power" or '
+                                 f'"exponential" for {keys} to apply (an input no entry gives a cost is fixed at '
+                                 f"its start), or remove {keys}")
+            raise ValueError(f'{what} not used by cost "{self.cost}" ({_COST_FORMS[self.cost]}); remove {keys}'
+                             + (' or use cost = "reciprocal_power"' if unused == ["k"] else ""))
         if self.cost == "exponential" and not self.A > 0:
             raise ValueError("an exponential cost A·e^(−B·t) needs A > 0")
         if self.bounds is not None and not self.bounds[0] < self.bounds[1]:
@@ -266,15 +298,15 @@ class _Allocation(Strict):
     modes: list[str] = Field(default=["II-2"], min_length=1)
     target: _FRACTION = 0.99
     confidence: _FRACTION = 0.95
-    samples: _b(ge=256, le=10_000_000, integer=True) = 4096
-    verify_samples: _b(ge=1000, le=100_000_000, integer=True) = 200_000
+    samples: _count(limits.CRN_SAMPLES) = 4096
+    verify_samples: _count(limits.VERIFY_SAMPLES) = 200_000
     distribution: Literal["normal", "uniform"] = "normal"
     k: _K = 3.0
     tradeoff_targets: list[_FRACTION] = [0.90, 0.95, 0.99, 0.995]
     tradeoff_modes: list[str] = ["none", "I", "II-2"]
     maxiter: _b(ge=1, le=10_000, integer=True) = 40
     seed: _SEED | None = None
-    cost_note: str = ""
+    cost_note: schema.text(limits.NOTE) = ""
     variables: list[_AllocVariable] = Field(min_length=1)
 
     _modes = field_validator("modes")(classmethod(lambda cls, v: _check_modes(v)))
@@ -283,6 +315,14 @@ class _Allocation(Strict):
     @classmethod
     def _tradeoff_modes(cls, v):
         return _check_modes(v) if v else v
+
+    @field_validator("tradeoff_targets")
+    @classmethod
+    def _tradeoff_targets(cls, v):
+        problem = limits.TARGETS.problem(v)
+        if problem is not None:
+            raise ValueError(problem)
+        return v
 
 
 class _StudyFile(Strict):
@@ -320,7 +360,7 @@ def load_study(path, overrides=()) -> Study:
         if exc.path != str(path):
             raise
         raise attribute(_hint(exc), fields, others=[o.label for o in rig_overrides]) from None
-    return replace(study, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+    return replace(study, sha256=hashlib.sha256(schema.read_regular(path)).hexdigest(),
                    overrides=tuple(o.text for o in parsed), override_labels=tuple(o.label for o in parsed))
 
 
@@ -351,10 +391,7 @@ def study_from_dict(data: dict, *, base_dir=".", path=None, rig_overrides=()) ->
     if not rig_path.is_absolute():
         rig_path = Path(base_dir) / rig_path
     given = f'"{schema.printable(spec.study.rig)}"'
-    if rig_path.is_dir():
-        raise StudyFileError(where, "study.rig", f"is a directory ({schema.printable(rig_path, 200)}), not a rig file; got {given}")
-    if not rig_path.is_file():
-        raise StudyFileError(where, "study.rig", f"rig file not found ({schema.printable(rig_path, 200)}); got {given}")
+    _check_rig_path(where, rig_path, given)
     rig, rig_raw = load_rig_document(rig_path, rig_overrides)
 
     # nominal joints: one <joint>_<unit> key per rig joint (values finite and in range: the schema)
@@ -440,6 +477,25 @@ def study_from_dict(data: dict, *, base_dir=".", path=None, rig_overrides=()) ->
         raw=copy.deepcopy(data),
         rig_raw=rig_raw,
     )
+
+
+def _check_rig_path(where: Path, rig_path: Path, given: str) -> None:
+    """``study.rig`` names a regular file: a StudyFileError saying what it is otherwise (missing, a
+    directory, a FIFO or a device, which are never opened: reading one could block or not end)."""
+    shown = schema.printable(rig_path, 200)
+    try:
+        mode = rig_path.stat().st_mode
+    except FileNotFoundError:
+        raise StudyFileError(where, "study.rig", f"rig file not found ({shown}); got {given}") from None
+    except OSError as exc:
+        raise StudyFileError(where, "study.rig", f"cannot be read ({shown}: {schema.printable(exc, 200)}); "
+                                                 f"got {given}") from None
+    if stat.S_ISDIR(mode):
+        raise StudyFileError(where, "study.rig", f"is a directory ({shown}), not a rig file; got {given}")
+    kind = schema.not_regular(mode)
+    if kind is not None:
+        raise StudyFileError(where, "study.rig", f"is {kind} ({shown}), not a regular file; give the path of a "
+                                                 f"rig file (TOML); got {given}")
 
 
 def _plain(model) -> dict:

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import AllocationError, ClusterError, InfeasibleRequirementError
+from ...errors import (
+    AllocationArgumentError,
+    AllocationError,
+    ClusterError,
+    InfeasibleRequirementError,
+)
+from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES
 from ...simulation.backends import open_backend
 from .baseline import crn_baseline, linear_baseline
 from .inputs import check_requirement
@@ -14,6 +20,7 @@ from .montecarlo import CHUNK, CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
 from .problem import build_problem
 from .result import AllocationResult
 from .sampling import resolve_seed, verification_seed
+from .values import not_a_number, real_number
 from .verify import DEFAULT_VERIFY_SAMPLES, check_sendable, verify_tolerances, worker_model
 
 __all__ = ["allocate", "tradeoff"]
@@ -71,10 +78,12 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
         raise AllocationError(f"model must be callable (model(X) -> outputs); got {model!r}")
     if on_infeasible not in ON_INFEASIBLE:
         raise AllocationError(f"on_infeasible must be one of {', '.join(ON_INFEASIBLE)}; got {on_infeasible!r}")
-    for name, value, least in (("samples", samples, 100), ("verify_samples", verify_samples, 2),
-                               ("maxiter", maxiter, 1)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-            raise AllocationError(f"{name} must be an integer >= {least}; got {value!r}")
+    samples = CRN_SAMPLES.check("samples", samples, AllocationArgumentError)
+    verify_samples = VERIFY_SAMPLES.check("verify_samples", verify_samples, AllocationArgumentError)
+    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
+        raise AllocationError(f"maxiter must be an integer >= 1; got {maxiter!r}")
+    if margin != "auto" and not_a_number(margin) is not None:
+        raise AllocationArgumentError("margin", margin, 'must be "auto" or a number ≥ 0')
     problem = build_problem(inputs, fixed)
     seed = resolve_seed(seed)
     vseed = verification_seed(seed) if verify_seed is None else resolve_seed(verify_seed)
@@ -171,8 +180,11 @@ def tradeoff(model, inputs, requirement, targets=(0.9, 0.95, 0.99), method: str 
     options.setdefault("on_infeasible", "return")
     options["seed"] = resolve_seed(options.get("seed"))
     check_requirement(requirement, method)
-    if isinstance(targets, (int, float)):
-        targets = [targets]
+    if isinstance(targets, (int, float, str, bytes)):
+        targets = [targets]  # one target (a string is then refused as not a number)
+    targets = TARGETS.check("targets", targets, AllocationArgumentError)
+    for t in targets:
+        real_number("targets", t)
     where = {k: options.pop(k) for k in ("workers", "cluster", "client") if k in options}
     if options.get("backend") is not None:
         if where:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import AllocationError
+from .values import real_number
 
 __all__ = ["Cost"]
 
@@ -36,10 +37,7 @@ FD_STEP = 1e-6  #: relative step of a callable cost's central-difference derivat
 
 
 def _positive(name: str, value, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise AllocationError(f"cost parameter {name} must be a number; got {value!r}") from None
+    v = real_number(name, value, where="cost", nan=True)  # NaN: refused as not finite below
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         rule = ">= 0" if allow_zero else "> 0"
         raise AllocationError(f"cost parameter {name} must be finite and {rule}; got {value!r}")

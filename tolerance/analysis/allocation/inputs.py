@@ -9,23 +9,12 @@ from dataclasses import dataclass
 
 from ...errors import AllocationError
 from .costs import Cost
+from .values import real_number
 
 __all__ = ["Input", "Requirement", "check_requirement", "DISTRIBUTIONS", "METHODS"]
 
 DISTRIBUTIONS = ("normal", "uniform")
 METHODS = ("rss", "worst_case", "monte_carlo")
-
-
-def _number(where: str, field: str, value) -> float:
-    if isinstance(value, bool):
-        raise AllocationError(f"{where}: {field} must be a number; got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise AllocationError(f"{where}: {field} must be a number; got {value!r}") from None
-    if math.isnan(v):
-        raise AllocationError(f"{where}: {field} must be a number; got NaN")
-    return v
 
 
 @dataclass(frozen=True)
@@ -56,18 +45,18 @@ class Input:
             raise AllocationError(f"an input name must be a non-empty string; got {self.name!r}")
         where = f"input {self.name!r}"
         set_ = lambda f, v: object.__setattr__(self, f, v)  # noqa: E731
-        nominal = _number(where, "nominal", self.nominal)
+        nominal = real_number("nominal", self.nominal, where=where)
         if not math.isfinite(nominal):
             raise AllocationError(f"{where}: nominal must be finite; got {self.nominal!r}")
         set_("nominal", nominal)
-        t = _number(where, "tolerance", self.tolerance)
+        t = real_number("tolerance", self.tolerance, where=where)
         if not (t > 0 and math.isfinite(t)):
             raise AllocationError(f"{where}: tolerance must be finite and > 0; got {self.tolerance!r}")
         set_("tolerance", t)
         if self.distribution not in DISTRIBUTIONS:
             raise AllocationError(f"{where}: distribution must be one of {', '.join(DISTRIBUTIONS)}; "
                                   f"got {self.distribution!r}")
-        k = _number(where, "k", self.k)
+        k = real_number("k", self.k, where=where)
         if not (k > 0 and math.isfinite(k)):
             raise AllocationError(f"{where}: k must be finite and > 0; got {self.k!r}")
         set_("k", k)
@@ -80,8 +69,8 @@ class Input:
             lo, hi = self.bounds
         except (TypeError, ValueError):
             raise AllocationError(f"{where}: bounds must be a pair (lo, hi); got {self.bounds!r}") from None
-        lo = 0.0 if lo is None else _number(where, "lower bound", lo)
-        hi = math.inf if hi is None else _number(where, "upper bound", hi)
+        lo = 0.0 if lo is None else real_number("bounds[0]", lo, where=where)
+        hi = math.inf if hi is None else real_number("bounds[1]", hi, where=where)
         if not (0 <= lo < hi) or math.isinf(lo):
             raise AllocationError(f"{where}: bounds must satisfy 0 <= lo < hi; got ({lo:g}, {hi:g})")
         if not (lo <= t <= hi):
@@ -132,11 +121,11 @@ class Requirement:
         for f in ("std_max", "lower", "upper", "rate"):
             v = getattr(self, f)
             if v is not None:
-                v = _number(where, f, v)
+                v = real_number(f, v, where=where)
                 if math.isinf(v):
                     raise AllocationError(f"{where}: {f} must be finite (use None for no limit); got {v}")
                 set_(f, v)
-        c = _number(where, "confidence", self.confidence)
+        c = real_number("confidence", self.confidence, where=where)
         if not 0 < c < 1:
             raise AllocationError(f"{where}: confidence must be in (0, 1); got {self.confidence!r}")
         set_("confidence", c)

@@ -14,25 +14,55 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import AllocationError
+from ...errors import AllocationError, ToleranceError
 
-__all__ = ["evaluate", "check_output", "Linearisation", "linearise", "FD_STEP"]
+__all__ = ["raised", "call_model", "evaluate", "check_output", "Linearisation", "linearise", "FD_STEP"]
 
 FD_STEP = 1e-3  #: finite-difference step, relative to each input's start tolerance
 
 
+def raised(exc: BaseException, limit: int = 300) -> str:
+    """An exception of the user's code (a model, its gradient, a cost function) for a one-line message:
+    ``ZeroDivisionError: division by zero``, whitespace collapsed, cut after ``limit`` characters."""
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text[:limit] + ("…" if len(text) > limit else "")
+
+
+def call_model(model, X: np.ndarray):
+    """``model(X)``; an exception the model raises is an AllocationError that names it, as one a cost
+    function raises is (:mod:`.problem`). The package's own errors and MemoryError pass unchanged."""
+    try:
+        return model(X)
+    except (ToleranceError, MemoryError):
+        raise
+    except Exception as exc:  # the user's function
+        raise AllocationError(f"the model fails on {X.shape[0]:,} rows: {raised(exc)}") from exc
+
+
 def evaluate(model, X: np.ndarray, names, *, columns: int | None = None) -> np.ndarray:
     """``model(X)`` as an (N, m) float array; AllocationError on a wrong shape or NaN/inf."""
-    return check_output(model(X), X, names, columns=columns)
+    return check_output(call_model(model, X), X, names, columns=columns)
+
+
+def _real_array(Y, what: str) -> np.ndarray:
+    """``Y`` as a float array; AllocationError if it is not numbers, or complex numbers (which a cast
+    to float would silently cut to their real part)."""
+    try:
+        raw = np.asarray(Y)
+    except (TypeError, ValueError):
+        raise AllocationError(f"{what} returned {type(Y).__name__}, not an array of numbers") from None
+    if np.iscomplexobj(raw):
+        raise AllocationError(f"{what} returned complex numbers (dtype {raw.dtype}); return real values "
+                              "(e.g. np.real(y) where the imaginary part is round-off)")
+    if raw.dtype.kind not in "biuf":
+        raise AllocationError(f"{what} returned {type(Y).__name__} of dtype {raw.dtype}, not an array of numbers")
+    return raw.astype(float, copy=False)
 
 
 def check_output(Y, X: np.ndarray, names, *, columns: int | None = None) -> np.ndarray:
     """A model's output for rows ``X`` as an (N, m) float array (see :func:`evaluate`)."""
     n = X.shape[0]
-    try:
-        Y = np.asarray(Y, dtype=float)
-    except (TypeError, ValueError):
-        raise AllocationError(f"the model returned {type(Y).__name__}, not an array of numbers") from None
+    Y = _real_array(Y, "the model")
     if Y.ndim == 1 and Y.shape[0] == n:
         Y = Y[:, None]
     elif not (Y.ndim == 2 and Y.shape[0] == n and Y.shape[1] >= 1):
@@ -72,13 +102,19 @@ def linearise(model, problem) -> Linearisation:
     else:
         h = FD_STEP * np.asarray(problem.start)
         X = np.vstack([x0, x0 + np.diag(h), x0 - np.diag(h)])
-    raw = model(X)
+    raw = call_model(model, X)
     single = np.ndim(raw) == 1
     Y = check_output(raw, X, problem.names)
     y0 = Y[0]
     m = Y.shape[1]
     if callable(grad):
-        G = np.asarray(grad(x0.copy()), dtype=float)
+        try:
+            G = grad(x0.copy())
+        except (ToleranceError, MemoryError):
+            raise
+        except Exception as exc:  # the user's function, as the model's
+            raise AllocationError(f"model.gradient fails at the nominal: {raised(exc)}") from exc
+        G = _real_array(G, "model.gradient")
         if G.shape == (D,) and m == 1:
             G = G[None, :]
         if G.shape != (m, D):

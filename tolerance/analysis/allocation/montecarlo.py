@@ -30,7 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import AllocationError, InfeasibleRequirementError
+from ...errors import AllocationArgumentError, AllocationError, InfeasibleRequirementError
+from ...limits import CRN_SAMPLES
+from ...simulation.memory import check_memory, design_bytes
 from .criteria import (
     crn_rate_target,
     crn_std_target,
@@ -60,14 +62,17 @@ class CRN:
     def __init__(self, model, problem, requirement, y0, *, samples: int, seed: int, chunk: int = CHUNK, draws=None):
         if draws is not None:
             draws = np.array(draws, dtype=float)
-            if draws.ndim != 2 or draws.shape[1] != problem.dim or draws.shape[0] < 100:
-                raise AllocationError(f"draws must be an (N >= 100, {problem.dim}) array of standard normals; "
-                                      f"got shape {draws.shape}")
+            if draws.ndim != 2 or draws.shape[1] != problem.dim or not CRN_SAMPLES.holds(draws.shape[0]):
+                raise AllocationError(f"draws must be an (N, {problem.dim}) array of standard normals with N "
+                                      f"{CRN_SAMPLES.rule.removeprefix('must be ')}; got shape {draws.shape}")
             samples = draws.shape[0]
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 100:
-            raise AllocationError(f"samples must be an integer >= 100; got {samples!r}")
+        samples = CRN_SAMPLES.check("samples", samples, AllocationArgumentError)
         if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
             raise AllocationError(f"chunk must be a positive integer; got {chunk!r}")
+        if draws is None:  # the draws and their unit deviations, before NumPy is asked for them
+            check_memory(design_bytes(samples, problem.dim, 2), limit=None,
+                         what=f"the optimiser's {samples:,} CRN rows of {problem.dim} inputs",
+                         options="use fewer samples")
         self.model, self.problem, self.requirement = model, problem, requirement
         self.samples, self.seed, self.chunk = int(samples), int(seed), int(chunk)
         z = crn_draws(self.seed, self.samples, problem.dim) if draws is None else draws

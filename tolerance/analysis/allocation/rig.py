@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import AllocationError, StudyFileError
+from ...limits import MODES
 from ...model.compensation import parse_mode
 from ...model.kinematics import PARAMETERS
 from ...quantities import FIXED_PART_AXES, UNITS, parameter_kind, unit_kind
@@ -311,5 +312,6 @@ def rig_requirement(study: Study, target: float | None = None) -> Requirement:
 def rig_model(study: Study, modes=None, *, engine: str = "auto", threads: int | None = None):
     """``(model, inputs)`` of the study's ``[allocation]`` table for ``modes`` (default the table's)."""
     inputs, slots = rig_inputs(study)
-    modes = tuple(parse_mode(m) if isinstance(m, str) else m for m in (modes or study.allocation.modes))
+    modes = MODES.check("modes", modes or study.allocation.modes)
+    modes = tuple(parse_mode(m) if isinstance(m, str) else m for m in modes)
     return RigModel(study, modes, slots, engine, threads), inputs

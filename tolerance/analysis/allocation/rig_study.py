@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...errors import AllocationError, InfeasibleRequirementError, StudyFileError
+from ...errors import AllocationError, ArgumentError, InfeasibleRequirementError, StudyFileError
+from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES, shown
 from ...simulation.backends import chunks_here, open_backend
 from ...simulation.blas import blas_threads, blas_threads_set
 from ...simulation.engines import resolve_engine, resolve_threads
@@ -40,6 +41,7 @@ from .montecarlo import crn_rate
 from .result import AllocationResult
 from .rig import RigModel, display_unit, linear_pose_surrogate, rig_model, rig_requirement
 from .sampling import verification_seed
+from .values import not_a_number
 from .verify import VERIFY_CHUNK, Verification, verify
 
 __all__ = ["run_allocation", "RigAllocation", "TradeoffPoint", "CORRECTIONS", "describe_cost"]
@@ -297,6 +299,22 @@ def _tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify
     return TradeoffPoint(mode, target, True, float(r.cost), v.rate, v.rate_ci, v.passed, tol)
 
 
+def _sizes(spec, samples, verify_samples, targets) -> tuple[int, int, tuple[float, ...]]:
+    """The CRN dockings, verification dockings and trade-off targets of a run: the table's, or the
+    arguments' within the limits the study file has (:mod:`tolerance.limits`; an ArgumentError
+    ``samples=…: …`` otherwise, which the command line names as its option)."""
+    samples = spec.samples if samples is None else CRN_SAMPLES.check("samples", samples)
+    verify_samples = spec.verify_samples if verify_samples is None else VERIFY_SAMPLES.check("verify_samples",
+                                                                                             verify_samples)
+    if targets is None:
+        return samples, verify_samples, tuple(spec.tradeoff_targets)
+    targets = TARGETS.check("targets", [targets] if isinstance(targets, int | float | str) else targets)
+    for t in targets:
+        if not_a_number(t) is not None or not 0 < float(t) < 1:
+            raise ArgumentError("targets", shown(targets), f"must be rates in (0, 1); got {t!r}")
+    return samples, verify_samples, tuple(float(t) for t in targets)
+
+
 def run_allocation(study, *, samples: int | None = None, seed: int | None = None, targets=None,
                    verify_samples: int | None = None, optimiser: str = "surrogate", tradeoff: bool = True,
                    engine: str = "auto", progress: Callable[[str, int, int], None] | None = None,
@@ -330,8 +348,7 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
     spec = study.allocation
     clock = Clock()
     seed, seed_source = choose_seed(seed, spec.seed, "allocation", study.seed)
-    samples = int(samples or spec.samples)
-    verify_samples = int(verify_samples or spec.verify_samples)
+    samples, verify_samples, targets = _sizes(spec, samples, verify_samples, targets)
     # this process: the CRN design and a verification block; worker processes of this machine (--workers,
     # local:N): a block, or a trade-off point's CRN design and block, each, and the verification's
     # outputs, which may wait in full until their turn
@@ -344,7 +361,6 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
         need += here * per_job + verify_samples * m * 8
     check_memory(need, what=f"an allocation on {samples:,} CRN dockings of {d} inputs", limit=max_memory,
                  options="use fewer CRN dockings (--samples)" + (" or fewer workers" if here > 1 else ""))
-    targets = tuple(spec.tradeoff_targets if targets is None else targets)
     requirement = rig_requirement(study)
     vseed = verification_seed(seed)
     tradeoff_samples = max(TRADEOFF_VERIFY_MIN, verify_samples // 4)

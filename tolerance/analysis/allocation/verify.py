@@ -31,10 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import AllocationError
+from ...errors import AllocationArgumentError, AllocationError
+from ...limits import VERIFY_SAMPLES
 from ...simulation.backends import DaskBackend
 from .criteria import wilson_interval
-from .model import check_output
+from .model import call_model, check_output
 from .problem import build_problem
 from .sampling import block_normals, input_values, resolve_seed, unit_deviations
 
@@ -142,7 +143,7 @@ def verify_block(model, draws: BlockDraws, block: int, rows: int, columns: int |
     """The model's (rows, m) outputs on block ``block`` of the verification draws (top level, so
     that a worker process can run it; the same numbers in any process)."""
     X = input_values(draws, draws.t, unit_deviations(draws, block_normals(draws.seed, block, rows, draws.dim)))
-    return check_output(model(X), X, draws.names, columns=columns)
+    return check_output(call_model(model, X), X, draws.names, columns=columns)
 
 
 def worker_model(model):
@@ -176,16 +177,17 @@ def check_sendable(model, backend) -> None:
 
 
 def verify_tolerances(model, problem, requirement, t, *, samples: int, seed: int,
-                      chunk: int = VERIFY_CHUNK, backend=None) -> Verification:
-    """Verify (D,) tolerances ``t`` of a built problem (see the module docstring).
+                      chunk: int = VERIFY_CHUNK, backend=None, argument: str | None = None) -> Verification:
+    """Verify (D,) tolerances ``t`` of a built problem (see the module docstring); ``argument`` is how a
+    bad ``samples`` is named (default ``verify_samples``, as :func:`~.allocate.allocate` takes it).
 
     ``backend`` of more than one worker: the blocks run there as jobs, which evaluate
     :func:`worker_model` of ``model`` (the rig model: on its single-threaded kernel).
     """
     from scipy.stats import norm
 
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
-        raise AllocationError(f"verify_samples must be an integer >= 2; got {samples!r}")
+    samples = VERIFY_SAMPLES.check("verify_samples" if argument is None else argument, samples,
+                                   AllocationArgumentError)
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise AllocationError(f"chunk must be a positive integer; got {chunk!r}")
     t = np.asarray(t, dtype=float)
@@ -266,4 +268,4 @@ def verify(model, inputs, requirement, tolerances=None, *, samples: int = DEFAUL
     t = problem.tolerances_from_mapping(tolerances or {})
     check_sendable(worker_model(model), backend)
     return verify_tolerances(model, problem, requirement, t, samples=samples, seed=resolve_seed(seed), chunk=chunk,
-                             backend=backend)
+                             backend=backend, argument="samples")
