@@ -454,11 +454,12 @@ def test_ctrl_c_in_the_cli_leaves_no_folder(client, tmp_path, monkeypatch, capsy
                    str(RNG_BLOCK), "--no-report", "--progress", "--cluster", client.scheduler.address])
     finally:
         (marks / "release").touch()
-    assert rc == 130
-    assert "interrupted" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert rc == 130 and "interrupted" in err, (rc, err)
     time.sleep(2.0)
     ran, held = _ran(marks)
-    assert list(tmp_path.iterdir()) == [marks] and held <= 2 and 0 < ran < 40
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == ["marks"] and held <= 2 and 0 < ran < 40, (left, ran, held)
 
 
 # --- sensitivity on the backend --------------------------------------------------------------------
