@@ -468,6 +468,26 @@ def test_every_interpolated_string_is_clipped(run_dir, tmp_path):
     assert "w " * (TEXT_LIMIT // 2 + 10) not in html and "of 100,000 characters not shown]" in html
 
 
+@pytest.mark.slow
+def test_names_in_figures_are_plain_text_and_clipped(morris_dir, tmp_path):
+    """A mode named ``a$\\frac$`` made matplotlib's mathtext fail ('unexpected' ValueError), and a
+    100,000-character name took 135 s: the PDF renderer sets an SVG text in quadratic time."""
+    import re
+
+    d = _copy(morris_dir, tmp_path / "m")
+    sens = json.loads((d / "sensitivity.json").read_text())
+    sens["modes"] = {"a$\\frac$": sens["modes"]["II-2"], "m" * 100_000: sens["modes"]["none"]}
+    sens["inputs"][0]["alias"] = "$\\undefined$" + "y" * 100_000
+    (d / "sensitivity.json").write_text(json.dumps(sens))
+    t0 = time.perf_counter()
+    write_report(d)
+    assert time.perf_counter() - t0 < 90  # about 6 s here
+    svgs = [p.read_text() for p in (d / "figures").glob("*.svg")]
+    assert any(">a$\\frac$: max(Δ)<" in s for s in svgs)  # drawn as written
+    longest = max(len(m) for s in svgs for m in re.findall(r"<text[^>]*>(.*?)</text>", s, re.S))
+    assert longest <= 120
+
+
 # --------------------------------------------------------------------------- 9: report folders that are not
 
 
@@ -512,11 +532,10 @@ def test_a_lone_surrogate_in_a_result_file_is_one_line(morris_dir, tmp_path, cap
 # --------------------------------------------------------------------------- a fuzz over report folders
 
 _NAMES = ["evil#", "..%2F..%2Fx.png#", "../../../etc/passwd", "a/b", "é ü", "%00", "\u202e", "x" * 300,
-          "file:///etc/passwd", "http://127.0.0.1:9/", "<img src=x>", "\t\n", "", "#", "?", ".."]
+          "file:///etc/passwd", "http://127.0.0.1:9/", "<img src=x>", "\t\n", "", "#", "?", "..", "a$\\frac$", "$x$"]
 
 
-def _mutate(rng: random.Random, d: Path, outside: Path) -> str:
-    kind = rng.choice(["names", "names", "nested", "link", "figures"])
+def _mutate(rng: random.Random, d: Path, outside: Path, kind: str) -> str:
     if kind == "names":
         sens = json.loads((d / "sensitivity.json").read_text())
         a, b = rng.sample(_NAMES, 2)
@@ -547,9 +566,9 @@ def test_fuzz_report_folders_read_nothing_outside_and_fail_in_one_line(morris_di
     outside = tmp_path / "outside"
     _secret_png(outside)
     before = sorted(p.name for p in outside.iterdir())
-    for case in range(10):
+    for case in range(12):
         d = _copy(morris_dir, tmp_path / f"case{case}")
-        what = _mutate(rng, d, outside)
+        what = _mutate(rng, d, outside, ("names", "nested", "names", "link", "figures", "names")[case % 6])
         with monkeypatch.context() as m:
             spy = Spy(m)
             try:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import io
 import re
 
-__all__ = ["COLORS", "mode_color", "figure", "grid", "style", "to_svg", "flatten_groups"]
+from .text_limits import FIGURE_TEXT_LIMIT, clip_label
+
+__all__ = ["COLORS", "mode_color", "figure", "grid", "style", "to_svg", "plain_texts", "flatten_groups"]
 
 COLORS = ["#4d4d4d", "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2"]
 
@@ -60,13 +62,46 @@ def style(ax, numeric_x: bool = True, numeric_y: bool = True):
 
 def to_svg(fig) -> str:
     """SVG text of a figure (vector graphics; text stays text, in DejaVu Sans, so the
-    PDF renderer sets it with the report's own font and the SVG stays small)."""
+    PDF renderer sets it with the report's own font and the SVG stays small). Its texts
+    are plain (:func:`plain_texts`): a name from a result file is drawn as it is, never
+    read as mathtext, and at most :data:`~tolerance.report.text_limits.FIGURE_TEXT_LIMIT`
+    characters long."""
     from matplotlib import rcParams
 
     buf = io.StringIO()
     with _rc({"svg.fonttype": "none", "svg.hashsalt": "tolerance"}, rcParams):
+        plain_texts(fig)
         fig.savefig(buf, format="svg", metadata={"Date": None})
     return flatten_groups(buf.getvalue())
+
+
+def plain_texts(fig) -> None:
+    """Every text of ``fig`` that came from a name drawn as it is: never read as mathtext (a
+    mode named ``a$\\frac$`` would not parse), and clipped to
+    :data:`~tolerance.report.text_limits.FIGURE_TEXT_LIMIT` characters with a mark (the PDF
+    renderer sets an SVG's text in time quadratic in its length). Tick labels given as text
+    (names) get the same through their formatter; matplotlib's own number labels (a log axis
+    writes ``$10^{3}$``) are left as they are. The figures' own texts are far shorter and have
+    no ``$``: they are drawn unchanged."""
+    from matplotlib.text import Text
+    from matplotlib.ticker import FixedFormatter, FuncFormatter
+
+    ticks = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            ticks.update(id(t) for tick in (*axis.majorTicks, *axis.minorTicks) for t in (tick.label1, tick.label2))
+            fmt = axis.get_major_formatter()
+            if isinstance(fmt, (FixedFormatter, FuncFormatter)):  # labels given as text: names
+                axis.set_major_formatter(FuncFormatter(
+                    lambda x, pos, fmt=fmt: clip_label(str(fmt(x, pos))).replace("$", r"\$")))
+    for t in fig.findobj(Text):
+        if id(t) in ticks:
+            continue
+        text = t.get_text()
+        if "$" in text:
+            t.set_parse_math(False)
+        if len(text) > FIGURE_TEXT_LIMIT:
+            t.set_text(clip_label(text))
 
 
 _GROUP = re.compile(r'<g\b[^>]*/>|<g id="([^"]*)">|<g\b[^>]*>|</g>')

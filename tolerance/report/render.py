@@ -216,6 +216,8 @@ def write_report(
         written["html"] = out / html_name
     if pdf:
         try:
+            import weasyprint  # noqa: F401 - first, so that a missing weasyprint reads as such
+
             from .url_fetcher import render_pdf
         except (ImportError, OSError) as exc:  # OSError: pango/cairo libraries missing
             raise ReportError(

@@ -18,6 +18,7 @@ from .plotting import figure as _figure
 from .plotting import grid as _grid
 from .plotting import mode_color
 from .plotting import style as _style
+from .text_limits import clip_label
 
 __all__ = ["sobol_bars", "morris_plot", "convergence", "shown_outputs", "place_labels", "renderer"]
 
@@ -71,7 +72,7 @@ def place_labels(ax, points, texts, *, fontsize: float = 6.0, others=()) -> list
     taken = marks
     placed = []
     dirs = [(1, 1), (-1, 1), (1, -1), (-1, -1), (1, 0), (-1, 0), (0, 1), (0, -1)]
-    for (x, y), text in zip(points, texts, strict=True):
+    for (x, y), text in zip(points, [clip_label(t) for t in texts], strict=True):
         done = False
         for ring, r in enumerate((4.0, 9.0, 16.0, 26.0, 38.0)):
             for dx, dy in dirs:
@@ -82,7 +83,7 @@ def place_labels(ax, points, texts, *, fontsize: float = 6.0, others=()) -> list
                 arrow = {"arrowstyle": "-", "color": "0.55", "linewidth": 0.4, "shrinkA": 0, "shrinkB": 2} \
                     if ring >= 2 else None
                 t = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", ha=ha, va=va,
-                                fontsize=fontsize, arrowprops=arrow, annotation_clip=False)
+                                fontsize=fontsize, arrowprops=arrow, annotation_clip=False, parse_math=False)
                 t.update_positions(rend)
                 bb = Text.get_window_extent(t, rend)  # the text's own box, without the leader line
                 inside = (bb.x0 >= frame.x0 and bb.x1 <= frame.x1 and bb.y0 >= frame.y0 and bb.y1 <= frame.y1)

@@ -8,7 +8,10 @@ prints every string of its context clipped (:func:`clip`, a jinja2 ``finalize``)
 - :data:`TITLE_LIMIT` characters of a title or a study name (headings, running headers);
 - :data:`CELL_LIMIT` of a cell of a data table, whose long unbroken runs also get
   soft breaks (:func:`soft_breaks`), since those tables are laid out automatically;
-- :data:`TEXT_LIMIT` of any other text (a description, a note, a provenance value).
+- :data:`TEXT_LIMIT` of any other text (a description, a note, a provenance value), whose runs
+  of more than :data:`LONG_RUN` characters without a space get soft breaks;
+- :data:`FIGURE_TEXT_LIMIT` of a text drawn in a figure (:func:`clip_label`; weasyprint sets
+  the text of an SVG in time quadratic in its length as well).
 
 A clipped text ends with a visible mark, ``… [truncated: N of M characters not shown]``; the
 result files keep every character. The stylesheet lets long words wrap where wrapping is
@@ -19,7 +22,8 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["TITLE_LIMIT", "CELL_LIMIT", "TEXT_LIMIT", "clip", "soft_breaks", "finalize", "long_cell"]
+__all__ = ["TITLE_LIMIT", "CELL_LIMIT", "TEXT_LIMIT", "FIGURE_TEXT_LIMIT", "clip", "clip_label", "soft_breaks",
+           "finalize", "long_cell"]
 
 #: Characters of a title or a name the report prints.
 TITLE_LIMIT = 200
@@ -27,11 +31,16 @@ TITLE_LIMIT = 200
 CELL_LIMIT = 300
 #: Characters of any other text.
 TEXT_LIMIT = 5000
+#: Characters of a text drawn in a figure (a title, a tick label, a point's label).
+FIGURE_TEXT_LIMIT = 120
 #: A cell longer than this may wrap (data tables keep short cells on one line).
 WRAP_CELL = 40
 
-_RUN = re.compile(r"\S{41,}")
 _ZWSP = "\u200b"
+#: A run of characters with no break opportunity (the zero-width space is one).
+_RUN = re.compile(r"[^\s\u200b]+")
+#: A run longer than this in any text gets soft breaks too (no legitimate one is: a SHA-256 has 64).
+LONG_RUN = 200
 
 
 def clip(text, limit: int = TEXT_LIMIT):
@@ -44,13 +53,25 @@ def clip(text, limit: int = TEXT_LIMIT):
     return f"{text[:keep]}… [truncated: {len(text) - keep:,} of {len(text):,} characters not shown]"
 
 
-def soft_breaks(text, every: int = 20):
+def clip_label(text: str, limit: int = FIGURE_TEXT_LIMIT) -> str:
+    """A text drawn in a figure, at most ``limit`` characters: its start and ``…`` if longer
+    (the report's tables print the name at greater length)."""
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+def soft_breaks(text, every: int = 20, longer_than: int = WRAP_CELL):
     """``text`` with a zero-width space after every ``every`` characters of each run of more
-    than 40 non-space characters: break opportunities for a table laid out automatically,
-    which breaking anywhere (CSS ``overflow-wrap: anywhere``) would make quadratic."""
-    if type(text) is not str or len(text) <= WRAP_CELL:  # noqa: E721
+    than ``longer_than`` characters without a break opportunity: where a table laid out
+    automatically may break it, and a paragraph breaks it fast (breaking anywhere, CSS
+    ``overflow-wrap: anywhere``, is quadratic in the run in a table and slow elsewhere)."""
+    if type(text) is not str or len(text) <= longer_than:  # noqa: E721
         return text
-    return _RUN.sub(lambda m: _ZWSP.join(m.group(0)[i:i + every] for i in range(0, len(m.group(0)), every)), text)
+
+    def split(m):
+        run = m.group(0)
+        return run if len(run) <= longer_than else _ZWSP.join(run[i:i + every] for i in range(0, len(run), every))
+
+    return _RUN.sub(split, text)
 
 
 def long_cell(text) -> bool:
@@ -59,5 +80,6 @@ def long_cell(text) -> bool:
 
 
 def finalize(value):
-    """The jinja2 ``finalize`` of the report templates: every string printed at most :data:`TEXT_LIMIT`."""
-    return clip(value, TEXT_LIMIT)
+    """The jinja2 ``finalize`` of the report templates: every string printed at most :data:`TEXT_LIMIT`
+    characters, with soft breaks in a run of more than :data:`LONG_RUN`."""
+    return soft_breaks(clip(value, TEXT_LIMIT), longer_than=LONG_RUN)
