@@ -424,6 +424,17 @@ def test_planted_links_are_replaced_never_written_through(run_dir, tmp_path):
         assert (d / rel).is_file() and not (d / rel).is_symlink(), rel
 
 
+def test_a_folder_where_the_report_writes_a_file_is_one_line(run_dir, tmp_path, capsys):
+    d = _copy(run_dir, tmp_path / "run")
+    (d / "report.pdf").unlink()
+    (d / "report.pdf").mkdir()
+    (d / "report.pdf" / "keep").write_text("x")
+    assert main(["report", str(d)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and err.count("\n") == 1 and "report.pdf: cannot be written" in err
+    assert (d / "report.pdf" / "keep").read_text() == "x"
+
+
 # --------------------------------------------------------------------------- 2: long text
 
 

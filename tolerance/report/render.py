@@ -19,7 +19,7 @@ from .. import __version__
 from ..errors import ReportError
 from ..results.allocation_folder import load_allocation
 from ..results.diff_folder import load_diff
-from ..results.folder import atomic_write_bytes, atomic_write_text
+from ..results.folder import atomic_write_bytes
 from ..results.names import ALLOCATION_JSON, DIFF_JSON, RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
 from ..results.run_folder import RunFolder, load_run
 from ..results.sensitivity_folder import load_sensitivity
@@ -212,7 +212,7 @@ def write_report(
     # a report with sections named on the command line is written beside the plain one
     pdf_name, html_name = (COMBINED_PDF, COMBINED_HTML) if combined else (REPORT_PDF, REPORT_HTML)
     if html:
-        atomic_write_text(out / html_name, text)
+        _write(out / html_name, text.encode("utf-8"))
         written["html"] = out / html_name
     if pdf:
         try:
@@ -225,7 +225,7 @@ def write_report(
                 "use --html for an HTML report"
             ) from None
         data = render_pdf(text, out, str(shown / html_name), [f"{FIGURES}/{name}" for name, _ in figs])
-        atomic_write_bytes(out / pdf_name, data)
+        _write(out / pdf_name, data)
         written["pdf"] = out / pdf_name
     written["seconds"] = time.perf_counter() - t0
     return written
@@ -242,6 +242,16 @@ def _write_figures(fig_dir: Path, cache_dir: Path, figs: list, cache: FigureCach
         if not SAFE_NAME.fullmatch(name):  # pragma: no cover - every name is made by figure_file or fixed
             raise ReportError(f"report: figure file name {name!r} is not a safe name")
         if cache is None or name not in cache.hits or fig_dir != cache_dir:
-            atomic_write_text(fig_dir / name, svg)
+            _write(fig_dir / name, svg.encode("utf-8"))
     if cache is not None:
-        atomic_write_text(fig_dir / MANIFEST, cache.manifest)
+        _write(fig_dir / MANIFEST, cache.manifest.encode("utf-8"))
+
+
+def _write(path: Path, data: bytes) -> None:
+    """One file of the report, atomically; a name taken by a folder (or a folder that cannot be
+    written) is a one-line :class:`ReportError` naming it."""
+    try:
+        atomic_write_bytes(path, data)
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot be written ({exc.strerror or exc}); the report writes it there "
+                          "(remove what is in the way and re-render)") from None
