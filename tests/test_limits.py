@@ -16,6 +16,7 @@ import io
 import os
 import re
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -454,22 +455,36 @@ def _no_block(fn, timeout=60):
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
 def test_a_fifo_or_a_device_as_study_rig_is_not_a_regular_file_and_never_read(tmp_path):
     """Before: "rig file not found" for a FIFO or /dev/zero; a FIFO given as the study itself blocked."""
-    fifo = tmp_path / "rig.fifo"
-    os.mkfifo(fifo)
-    for path, kind in ((fifo, "a FIFO"), ("/dev/zero", "a character device")):
-        rc, err = _no_block(lambda p=path: _cli(["run", STUDY_FILE, "-o", tmp_path / "o", "--set",
-                                                 f'study.rig="{p}"']))
-        assert rc == 1 and _one_line(err) == (
-            f'error: --set study.rig="{path}": study.rig: is {kind} ({path}), not a regular file; give the path '
-            f'of a rig file (TOML); got "{path}"'), err
-        rc, err = _no_block(lambda p=path: _cli(["run", p, "-o", tmp_path / "o"]))
-        assert rc == 1 and _one_line(err) == f"error: {path}: is {kind}, not a regular file; give the path of a TOML file"
-    assert not (tmp_path / "o").exists()
+    import shutil
+    import tempfile
+
+    short = Path(tempfile.mkdtemp(prefix="t", dir="/tmp"))  # a path short enough to be printed whole
+    try:
+        _fifo_and_device_checks(short, tmp_path)
+    finally:
+        shutil.rmtree(short)
     # a missing rig is still "not found", a directory still a directory
     with pytest.raises(StudyFileError, match=r"study\.rig: rig file not found"):
         load_study(STUDY_FILE, overrides=[f'study.rig="{tmp_path / "none.toml"}"'])
     with pytest.raises(StudyFileError, match=r"study\.rig: is a directory"):
         load_study(STUDY_FILE, overrides=[f'study.rig="{tmp_path}"'])
+
+
+def _fifo_and_device_checks(short, tmp_path):
+    fifo = short / "rig.fifo"
+    os.mkfifo(fifo)
+    for path, kind in ((fifo, "a FIFO"), ("/dev/zero", "a character device")):
+        rc, err = _no_block(lambda p=path: _cli(["run", STUDY_FILE, "-o", tmp_path / "o", "--set",
+                                                 f'study.rig="{p}"']))
+        line = _one_line(err)
+        head, got = line.split('; got "', 1)
+        assert rc == 1 and head == (f'error: --set study.rig="{path}": study.rig: is {kind} ({path}), not a regular '
+                                    'file; give the path of a rig file (TOML)'), err
+        # the value as given, clipped with "…" when long (a deep temporary folder, as pytest-xdist's)
+        assert got == f'{path}"', got
+        rc, err = _no_block(lambda p=path: _cli(["run", p, "-o", tmp_path / "o"]))
+        assert rc == 1 and _one_line(err) == f"error: {path}: is {kind}, not a regular file; give the path of a TOML file"
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_block_too_large_for_the_cap_names_block_rotors_and_its_set(tmp_path):
