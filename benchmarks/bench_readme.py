@@ -70,6 +70,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--lowest-full", action="store_true")
+    ap.add_argument("--readme-only", action="store_true", help="only the README's two commands")
     ap.add_argument("--note", default="", help="what else the machine was doing, recorded with the times")
     args = ap.parse_args()
     run_cmd, test_cmd = readme_commands()
@@ -90,18 +91,23 @@ def main() -> int:
         print("test command, twice (a clone of its own):")
         tests = [shell(test_cmd, test_clone, durations) for _ in range(2)]
         clone = test_clone
+        skipped = {"exit": 0, "wall_s": None, "stdout_tail": ""}  # --readme-only: .ci/run's later steps not run
         print("slow tests:")
-        slow = shell(". .venv/bin/activate && python -m pytest -q -m slow", clone, durations)
+        slow = skipped if args.readme_only else shell(". .venv/bin/activate && python -m pytest -q -m slow", clone,
+                                                      durations)
         print("lowest releases:")
-        lowest_install = shell("python3 -m venv .venv-lowest && .venv-lowest/bin/python -m pip install --quiet "
-                               "-c .ci/constraints-lowest.txt -e '.[test]'", clone)
-        lowest = shell(lowest_tests_command(), clone, durations)
+        lowest_install = skipped if args.readme_only else shell(
+            "python3 -m venv .venv-lowest && .venv-lowest/bin/python -m pip install --quiet "
+            "-c .ci/constraints-lowest.txt -e '.[test]'", clone)
+        lowest = skipped if args.readme_only else shell(lowest_tests_command(), clone, durations)
         lowest_full = shell(".venv-lowest/bin/python -m pytest -q", clone, durations) if args.lowest_full else None
     out["run"] = {"first_s": runs[0]["wall_s"], "again_s": runs[1]["wall_s"], "exits": [r["exit"] for r in runs],
                   "runs": runs}
     out["test"] = {"first_s": tests[0]["wall_s"], "again_s": tests[1]["wall_s"], "exits": [t["exit"] for t in tests],
                    "pytest_s": pytest_summary(tests[0]["stdout_tail"])["pytest_s"],
                    "summary": [pytest_summary(t["stdout_tail"]) for t in tests], "runs": tests}
+    if args.readme_only:
+        out["not_run"] = ["slow", "lowest"]
     out["slow"] = {"exit": slow["exit"], **pytest_summary(slow["stdout_tail"]), "run": slow}
     out["lowest"] = {"install_s": lowest_install["wall_s"], "install_exit": lowest_install["exit"],
                      "exit": lowest["exit"], **pytest_summary(lowest["stdout_tail"]), "run": lowest}
