@@ -16,9 +16,14 @@ from tolerance.cli import main
 from tolerance.errors import DataFileError
 from tolerance.report.accuracy import make_figures
 from tolerance.report.figure_cache import FigureCache
-from tolerance.report.figures import counts_below, counts_quantiles, histogram_edges
+from tolerance.report.figures import histogram_edges
 from tolerance.report.render import write_report
-from tolerance.results.distributions import bin_lower_edges, distributions_bytes
+from tolerance.results.distributions import (
+    bin_lower_edges,
+    counts_below,
+    counts_quantiles,
+    distributions_bytes,
+)
 from tolerance.results.run_folder import load_run, write_run
 from tolerance.simulation.block_summary import MANTISSA_BITS, bin_of
 

@@ -5,8 +5,8 @@ into SVG text for the report. Inputs are the saved results (``results.json`` as 
 dict) and per-rotor samples, so a report re-renders from a run folder without
 recomputing anything. A run that kept no samples gives the histograms and CDFs its
 streamed counts instead (:class:`~tolerance.results.distributions.SeriesCounts`, the merged
-fine histograms of ``distributions.json.gz``): :func:`counts_below` and
-:func:`counts_quantiles` read them.
+fine histograms of ``distributions.json.gz``): :func:`~tolerance.results.distributions.counts_below` and
+:func:`~tolerance.results.distributions.counts_quantiles` read them.
 """
 
 from __future__ import annotations
@@ -14,53 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..quantities import HISTOGRAM_TOP, INDEX_SYMBOL, index_field
-from ..results.distributions import SeriesCounts
+from ..results.distributions import SeriesCounts, counts_below, counts_quantiles
 from .plotting import figure as _figure
 from .plotting import grid as _grid
 from .plotting import mode_color, to_svg
 from .plotting import style as _style
 
 __all__ = ["histograms", "histogram_edges", "ecdf", "qualified_rates", "decline_rates", "adaptive_convergence", "to_svg",
-           "lognormal_density", "lognormal_pdf", "counts_below", "counts_quantiles"]
-
-
-def _clamped_edges(d: SeriesCounts) -> tuple[np.ndarray, np.ndarray]:
-    """Grid edges of the occupied bins, the first lower edge raised to the minimum and the last upper edge
-    lowered to the maximum (no value lies beyond them)."""
-    lower, upper = d.edges()
-    lower[0], upper[-1] = max(lower[0], d.min), min(upper[-1], d.max)
-    return lower, upper
-
-
-def counts_below(d: SeriesCounts, x) -> np.ndarray:
-    """Number of values below each ``x``, from the fine histogram ``d``: exact where no occupied bin holds
-    ``x`` inside it (``x`` on a grid edge, in an empty stretch, below the minimum or above the maximum);
-    inside an occupied bin, its count shared out linearly between its edges, so off by less than that
-    bin's count."""
-    lower, upper = _clamped_edges(d)
-    cum = np.concatenate([[0], np.cumsum(d.counts)]).astype(np.float64)
-    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    j = np.searchsorted(upper, x, side="right")  # the first bin that ends above x: the bins before lie below it
-    out = cum[j]
-    inside = j < d.bins.size
-    jj = j[inside]
-    width = upper[jj] - lower[jj]
-    frac = np.where(width > 0, (x[inside] - lower[jj]) / np.where(width > 0, width, 1.0), 0.0)
-    out[inside] += d.counts[jj] * np.clip(frac, 0.0, 1.0)
-    return out
-
-
-def counts_quantiles(d: SeriesCounts, prob) -> np.ndarray:
-    """Quantiles at ``prob`` of the fine histogram ``d``, numpy's (linear) quantile read from the counts: the
-    rank position (n − 1)·p, on the piecewise-linear CDF through the bins' edges (rank r at count r + ½). The
-    result and the sample quantile both lie between the lower edge of the bin that holds rank ⌊(n − 1)·p⌋ and
-    the upper edge of the bin of the next rank: within one fine bin (2⁻¹² relative) when they share it."""
-    lower, upper = _clamped_edges(d)
-    cum = np.concatenate([[0], np.cumsum(d.counts)])
-    t = (d.n - 1) * np.asarray(prob, dtype=np.float64) + 0.5
-    j = np.clip(np.searchsorted(cum, t, side="right") - 1, 0, d.bins.size - 1)
-    frac = np.clip((t - cum[j]) / d.counts[j], 0.0, 1.0)
-    return lower[j] + frac * (upper[j] - lower[j])
+           "lognormal_density", "lognormal_pdf"]
 
 
 def _top(d) -> float:

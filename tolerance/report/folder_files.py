@@ -17,7 +17,8 @@ import re
 import stat
 from pathlib import Path
 
-from ..errors import ReportError
+from ..errors import DataFileError, ReportError
+from ..results.folder_reads import read_own
 
 __all__ = ["figure_file", "check_figures_dir", "read_regular", "SAFE_NAME"]
 
@@ -56,25 +57,9 @@ def check_figures_dir(path: Path) -> None:
 
 def read_regular(path: Path, max_bytes: int) -> bytes | None:
     """The bytes of ``path`` if it is a regular file of at most ``max_bytes`` reached without
-    following a link in its last component (its folder is checked by the caller); else None.
-    A FIFO or device is never opened for reading (no blocking, no endless read)."""
+    following a link in its last component (its folder is checked by the caller); else None
+    (:func:`~tolerance.results.folder_reads.read_own`: a FIFO or device is never opened)."""
     try:
-        if not stat.S_ISREG(os.lstat(path).st_mode):
-            return None
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
-    except OSError:
+        return read_own(Path(path).parent, Path(path).name, max_bytes=max_bytes)
+    except (DataFileError, ValueError):
         return None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode) or st.st_size > max_bytes:
-            return None
-        chunks, left = [], max_bytes + 1
-        while left > 0 and (chunk := os.read(fd, min(left, 1 << 20))):
-            chunks.append(chunk)
-            left -= len(chunk)
-    except OSError:
-        return None
-    finally:
-        os.close(fd)
-    data = b"".join(chunks)
-    return data if len(data) <= max_bytes else None

@@ -127,5 +127,5 @@ def validation_figures(val: dict) -> list[tuple[str, str, str, str]]:
         out.append(("validation_ecdf.svg", "Distributions",
                     "Empirical CDF of the measured max(Δ) per group (steps) against the simulated distribution; "
                     f"dashed: the threshold {val['threshold_mm']:g} mm.",
-                    to_svg(VF.validation_ecdf(val["_measured_max"], val.get("_sim_max"), val["threshold_mm"]))))
+                    to_svg(VF.validation_ecdf(val["_measured_max"], val.get("_sim_quantiles"), val["threshold_mm"]))))
     return out

@@ -68,7 +68,8 @@ def validation_declines(groups: dict, reference: str):
 
 
 def validation_ecdf(measured: dict, simulated: dict | None, threshold: float):
-    """Empirical CDFs of max(Δ): measured dockings (steps) against the simulation."""
+    """Empirical CDFs of max(Δ): measured dockings (steps) against the simulation, whose
+    ``simulated[group]`` are its quantiles at (i + ½)/n."""
     names = list(measured)
     ncol = min(4, len(names))
     nrow = -(-len(names) // ncol)
@@ -79,9 +80,9 @@ def validation_ecdf(measured: dict, simulated: dict | None, threshold: float):
         x = np.sort(np.asarray(measured[g]))
         ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", color=mode_color(g), linewidth=1.2,
                 label="measured")
-        if simulated is not None:
-            q = np.quantile(np.asarray(simulated[g]), (np.arange(400) + 0.5) / 400)
-            ax.plot(q, (np.arange(400) + 0.5) / 400, color="black", linestyle="--", linewidth=0.8, label="simulated")
+        if simulated is not None and g in simulated:
+            q = np.asarray(simulated[g])
+            ax.plot(q, (np.arange(q.size) + 0.5) / q.size, color="black", linestyle="--", linewidth=0.8, label="simulated")
         ax.axvline(threshold, color="#b22222", linestyle="--", linewidth=0.8)
         ax.set_xlim(0, max(hi, 1.05 * threshold))
         ax.set_ylim(0, 1)

@@ -26,9 +26,11 @@ import numpy as np
 from ..errors import DataFileError
 from ..quantities import HISTOGRAM_TOP, INDEXES, index_field
 from .folder import atomic_write_bytes, json_safe
+from .folder_reads import inflate, read_own
 from .names import DISTRIBUTIONS, SCHEMA_VERSION
 
-__all__ = ["SeriesCounts", "bin_lower_edges", "distributions_bytes", "write_distributions", "read_distributions"]
+__all__ = ["SeriesCounts", "bin_lower_edges", "distributions_bytes", "write_distributions", "read_distributions",
+           "counts_below", "counts_quantiles"]
 
 _SIGN_OFF = np.int64(0x7FFFFFFFFFFFFFFF)
 
@@ -86,7 +88,10 @@ def read_distributions(path) -> dict[str, dict[str, SeriesCounts]]:
     schema version is a :class:`~tolerance.errors.DataFileError`."""
     path = Path(path)
     try:
-        doc = json.loads(gzip.decompress(path.read_bytes()).decode("utf-8"))
+        raw = read_own(path.parent, path.name)
+        if raw is None:
+            raise DataFileError(f"{path}: not found")
+        doc = json.loads(inflate(raw, path).decode("utf-8"))
     except (OSError, EOFError, zlib.error, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataFileError(f"{path}: the distribution data cannot be read ({type(exc).__name__}: {exc})") from None
     except RecursionError:  # nested beyond what Python's parser follows
@@ -120,3 +125,42 @@ def read_distributions(path) -> dict[str, dict[str, SeriesCounts]]:
     except (KeyError, TypeError, ValueError, RecursionError) as exc:
         raise DataFileError(f"{path}: not a distributions file of tolerance ({type(exc).__name__}: {exc})") from None
     return out
+
+
+def _clamped_edges(d: SeriesCounts) -> tuple[np.ndarray, np.ndarray]:
+    """Grid edges of the occupied bins, the first lower edge raised to the minimum and the last upper edge
+    lowered to the maximum (no value lies beyond them)."""
+    lower, upper = d.edges()
+    lower[0], upper[-1] = max(lower[0], d.min), min(upper[-1], d.max)
+    return lower, upper
+
+
+def counts_below(d: SeriesCounts, x) -> np.ndarray:
+    """Number of values below each ``x``, from the fine histogram ``d``: exact where no occupied bin holds
+    ``x`` inside it (``x`` on a grid edge, in an empty stretch, below the minimum or above the maximum);
+    inside an occupied bin, its count shared out linearly between its edges, so off by less than that
+    bin's count."""
+    lower, upper = _clamped_edges(d)
+    cum = np.concatenate([[0], np.cumsum(d.counts)]).astype(np.float64)
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    j = np.searchsorted(upper, x, side="right")  # the first bin that ends above x: the bins before lie below it
+    out = cum[j]
+    inside = j < d.bins.size
+    jj = j[inside]
+    width = upper[jj] - lower[jj]
+    frac = np.where(width > 0, (x[inside] - lower[jj]) / np.where(width > 0, width, 1.0), 0.0)
+    out[inside] += d.counts[jj] * np.clip(frac, 0.0, 1.0)
+    return out
+
+
+def counts_quantiles(d: SeriesCounts, prob) -> np.ndarray:
+    """Quantiles at ``prob`` of the fine histogram ``d``, numpy's (linear) quantile read from the counts: the
+    rank position (n − 1)·p, on the piecewise-linear CDF through the bins' edges (rank r at count r + ½). The
+    result and the sample quantile both lie between the lower edge of the bin that holds rank ⌊(n − 1)·p⌋ and
+    the upper edge of the bin of the next rank: within one fine bin (2⁻¹² relative) when they share it."""
+    lower, upper = _clamped_edges(d)
+    cum = np.concatenate([[0], np.cumsum(d.counts)])
+    t = (d.n - 1) * np.asarray(prob, dtype=np.float64) + 0.5
+    j = np.clip(np.searchsorted(cum, t, side="right") - 1, 0, d.bins.size - 1)
+    frac = np.clip((t - cum[j]) / d.counts[j], 0.0, 1.0)
+    return lower[j] + frac * (upper[j] - lower[j])

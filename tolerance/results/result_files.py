@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from ..errors import DataFileError
 from .folder import write_json
+from .folder_reads import read_own
 from .names import SCHEMA_VERSION
 
 __all__ = ["write_result", "read_json", "read_result", "read_folder_result", "MAX_DEPTH", "json_problem"]
@@ -21,12 +23,14 @@ def write_result(folder: Path, name: str, content: dict) -> None:
 
 
 def read_json(path: Path, command: str = "tolerance run") -> dict:
-    """A JSON file of a results folder of ``command``; a missing or broken file is a DataFileError."""
+    """A JSON file of a results folder of ``command``, read as the folder's own file
+    (:func:`~tolerance.results.folder_reads.read_own`); a missing or broken file is a DataFileError."""
     path = Path(path)
-    if not path.is_file():
+    raw = read_own(path.parent, path.name)
+    if raw is None:
         raise DataFileError(f"{path}: not found; is {path.parent} a results folder of '{command}'?")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(raw.decode("utf-8"))
         problem = json_problem(data)
     except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
         raise DataFileError(f"{path}: not valid JSON ({exc})") from None
@@ -79,11 +83,12 @@ def read_result(path: Path, command: str, required: tuple[str, ...] = (), kind: 
 
 def read_folder_result(path, name: str, command: str, required: tuple[str, ...], kind: str) -> dict:
     """Result file ``name`` of a results folder ``path`` (or ``path`` itself, if it is the file),
-    read by :func:`read_result`, with ``_path`` the folder it came from."""
+    read by :func:`read_result`, with ``_path`` the folder it came from. The path the user names may
+    be a link; what the folder holds is read without following one."""
     path = Path(path)
     if not path.exists():
         raise DataFileError(f"{path}: no such folder or file")
-    file = path / name if path.is_dir() else path
+    file = path / name if path.is_dir() else Path(os.path.realpath(path))
     data = read_result(file, command, required, kind=kind)
     data["_path"] = str(file.parent)
     return data

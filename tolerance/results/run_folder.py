@@ -2,7 +2,9 @@
 
 A run folder holds ``results.json``, ``provenance.json``, the distribution data of the
 figures (``distributions.json.gz``), the per-rotor samples (Parquet or CSV, if kept), the
-resolved ``study.toml`` and a copy of its ``rig.toml`` (docs/results-schema.md).
+resolved ``study.toml`` and a copy of its ``rig.toml`` (docs/results-schema.md). The loader reads
+them as the folder's own files (:mod:`tolerance.results.folder_reads`), and the study must name
+its rig as that copy: a tampered ``study.rig`` never makes it read a rig file elsewhere.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ..study.schema import printable
 from ..study.study_file import load_study
 from .distributions import SeriesCounts, read_distributions, write_distributions
 from .folder import write_json
+from .folder_reads import open_own, own_file, read_own
 from .names import DISTRIBUTIONS, PROVENANCE, RESULTS, RIG, SAMPLES_CSV, SAMPLES_PARQUET, STUDY
 from .output import write_folder
 from .resolved import write_inputs
@@ -148,19 +151,20 @@ class RunFolder:
 
 def samples_file(run_dir) -> Path | None:
     """The per-rotor samples file of a run folder (Parquet, else CSV), or None."""
-    run_dir = Path(run_dir)
-    return next((run_dir / f for f in (SAMPLES_PARQUET, SAMPLES_CSV) if (run_dir / f).is_file()), None)
+    return next((p for p in (own_file(run_dir, f) for f in (SAMPLES_PARQUET, SAMPLES_CSV)) if p is not None), None)
 
 
 def samples_columns(path: Path) -> list[str]:
     """Column names of a samples file, read from its schema or header only."""
     try:
-        if path.suffix == ".parquet":
-            import pyarrow.parquet as pq
+        with open_own(path.parent, path.name) as fh:
+            if path.suffix == ".parquet":
+                import pyarrow.parquet as pq
 
-            return list(pq.read_schema(path).names)
-        with open(path, encoding="utf-8") as fh:
-            return fh.readline().strip().split(",")
+                return list(pq.read_schema(fh).names)
+            return fh.readline().decode("utf-8").strip().split(",")
+    except DataFileError:
+        raise
     except Exception as exc:  # a truncated or foreign file: name it, whatever the reader raised
         raise DataFileError(f"{path}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
@@ -169,15 +173,17 @@ def samples_rows(path: Path) -> int:
     """Rows of a samples file: from the Parquet footer, or by counting the CSV's lines (block by
     block, never the whole file in memory) less its header."""
     try:
-        if path.suffix == ".parquet":
-            import pyarrow.parquet as pq
+        with open_own(path.parent, path.name) as fh:
+            if path.suffix == ".parquet":
+                import pyarrow.parquet as pq
 
-            return int(pq.read_metadata(path).num_rows)
-        lines, last = 0, b"\n"
-        with open(path, "rb") as fh:
+                return int(pq.read_metadata(fh).num_rows)
+            lines, last = 0, b"\n"
             while block := fh.read(1 << 20):
                 lines, last = lines + block.count(b"\n"), block[-1:]
-        return max(0, lines + (last != b"\n") - 1)
+            return max(0, lines + (last != b"\n") - 1)
+    except DataFileError:
+        raise
     except Exception as exc:  # a truncated or foreign file: name it, whatever the reader raised
         raise DataFileError(f"{path}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
@@ -191,7 +197,10 @@ def read_samples(run_dir):
     if path is None:
         return None
     try:
-        return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+        with open_own(path.parent, path.name) as fh:
+            return pd.read_parquet(fh) if path.suffix == ".parquet" else pd.read_csv(fh)
+    except DataFileError:
+        raise
     except Exception as exc:  # a truncated or foreign file: name it, whatever the reader raised
         raise DataFileError(f"{run_dir}: the per-rotor samples cannot be read ({type(exc).__name__}: {exc})") from None
 
@@ -207,14 +216,30 @@ def check_modes_field(path: Path, results: dict) -> None:
 
 def _rig_copy(path: Path) -> dict:
     """The run's copy of its rig file as a TOML table ({} if there is none); a broken one is a DataFileError."""
-    if not path.is_file():
+    raw = read_own(path.parent, path.name)
+    if raw is None:
         return {}
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise DataFileError(f"{path}: not a rig file ({exc})") from None
     except RecursionError:
         raise DataFileError(f"{path}: nested too deeply to be a rig file") from None
+
+
+def _check_study_copy(path: Path) -> None:
+    """The run's resolved study is a file of the folder that names the folder's own rig copy."""
+    raw = read_own(path.parent, path.name)
+    if raw is None:
+        raise DataFileError(f"{path}: not found; the report needs the run's resolved study")
+    try:
+        rig = tomllib.loads(raw.decode("utf-8")).get("study", {}).get("rig")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, AttributeError, RecursionError):
+        return  # load_study names the problem
+    if rig != RIG:
+        raise DataFileError(f"{path}: field study.rig is {printable(repr(rig), 120)}; a run folder's study "
+                            f"names its own copy of the rig, \"{RIG}\" (a run never reads a rig file elsewhere)")
+    own_file(path.parent, RIG)  # a link planted as the copy is refused before the study loader opens it
 
 
 def load_run(run_dir) -> RunFolder:
@@ -226,8 +251,7 @@ def load_run(run_dir) -> RunFolder:
                                                               "threshold_mm"))
     check_modes_field(run_dir / RESULTS, results)
     provenance = read_json(run_dir / PROVENANCE)
-    if not (run_dir / STUDY).is_file():
-        raise DataFileError(f"{run_dir / STUDY}: not found; the report needs the run's resolved study")
+    _check_study_copy(run_dir / STUDY)
     try:
         study = load_study(run_dir / STUDY)
     except RecursionError:  # nested beyond what the TOML parser follows
@@ -242,6 +266,5 @@ def load_run(run_dir) -> RunFolder:
             modes = ", ".join(dict.fromkeys(printable(c.rpartition(".")[0], 40) for c in missing))
             raise DataFileError(f"{run_dir / RESULTS}: mode(s) {modes} no longer match the columns of {found.name} "
                                 f"(it lacks {printable(', '.join(missing), 120)})")
-    dist = run_dir / DISTRIBUTIONS
     return RunFolder(run_dir, results, provenance, study, rig_raw, found,
-                     distributions_file=dist if dist.is_file() else None)
+                     distributions_file=own_file(run_dir, DISTRIBUTIONS))

@@ -4,17 +4,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
+from ..errors import DataFileError
+from ..study.schema import printable
 from .folder import atomic_write_text, write_json
-from .names import PROVENANCE, RESULTS, SAMPLES_CSV, SAMPLES_PARQUET, VALIDATION_JSON
+from .folder_reads import open_own, own_file
+from .names import PROVENANCE, RESULTS, VALIDATION_JSON
 from .output import write_folder
 from .resolved import write_inputs
 from .result_files import read_folder_result, read_json, write_result
 from .run_folder import read_samples, write_run
 
-__all__ = ["write_validation", "load_validation", "SIMULATION_DIR"]
+__all__ = ["write_validation", "load_validation", "SIMULATION_DIR", "QUANTILE_POINTS"]
 
 #: Subfolder of a validation folder that holds the simulation run made for it.
 SIMULATION_DIR = "simulation"
+#: The simulated distribution of max(Δ) a validation folder keeps per group: its quantiles at
+#: (i + ½)/400, enough for the report's CDF figure without the simulation's samples.
+QUANTILE_POINTS = 400
 
 
 def write_validation(result, out_dir, *, force: bool = False, extra_files=None) -> Path:
@@ -44,29 +52,55 @@ def write_validation(result, out_dir, *, force: bool = False, extra_files=None) 
 
 
 def load_validation(path) -> dict:
-    """Read ``validation.json`` (and ``dockings.csv``, and the simulation's samples
-    where they can still be found) of a validation folder."""
+    """Read ``validation.json`` and ``dockings.csv`` of a validation folder, with the simulated
+    distribution of max(Δ) per group that the folder keeps (``simulation.max_gap_quantiles``; for
+    a folder written before it kept them, from the samples of its own ``simulation/`` run).
+
+    Only the folder's own files are read (:mod:`tolerance.results.folder_reads`): the paths that
+    ``validation.json`` records (the measurements, an outside simulation) are provenance, never
+    opened, so a tampered folder cannot make the report read a file elsewhere."""
     data = read_folder_result(path, VALIDATION_JSON, "tolerance validate", ("groups", "verdicts", "settings"),
                               "validation")
     folder = Path(data["_path"])
-    dock = folder / "dockings.csv"
-    if dock.is_file():
+    with_dock = open_own(folder, "dockings.csv")
+    if with_dock is not None:
         import pandas as pd
 
-        d = pd.read_csv(dock, dtype={"docking": str})
-        data["_measured_max"] = {g: d.loc[d["group"] == g, "max_gap_mm"].to_numpy() for g in data["groups"]}
-    src = data["simulation"]["source"]
-    cand = [folder / SIMULATION_DIR] + (
-        [Path(p) for p in (data["simulation"].get("source_resolved"), src) if p] if src != "run" else [])
-    for c in cand:
-        if not any((c / n).is_file() for n in (SAMPLES_PARQUET, SAMPLES_CSV)):
-            continue
-        res = c / RESULTS
-        if res.is_file():  # only the very simulation the validation used
-            r = read_json(res)
-            if (r.get("seed"), r.get("samples")) != (data["simulation"]["seed"], data["simulation"]["samples"]):
-                continue
-        s = read_samples(c)
-        data["_sim_max"] = {g: s[f"{g}.max_gap_mm"].to_numpy() for g in data["groups"] if f"{g}.max_gap_mm" in s}
-        break
+        with with_dock as fh:
+            try:
+                d = pd.read_csv(fh, dtype={"docking": str})
+                data["_measured_max"] = {g: d.loc[d["group"] == g, "max_gap_mm"].to_numpy() for g in data["groups"]}
+            except Exception as exc:  # a truncated or foreign file: name it, whatever the reader raised
+                raise DataFileError(f"{folder / 'dockings.csv'}: cannot be read ({type(exc).__name__}: "
+                                    f"{printable(exc, 200)})") from None
+    kept = data["simulation"].get("max_gap_quantiles")
+    if kept is not None:
+        data["_sim_quantiles"] = _quantiles(folder / VALIDATION_JSON, kept, data["groups"])
+    elif data["simulation"]["source"] == "run" and own_file(folder, SIMULATION_DIR, RESULTS) is not None:
+        r = read_json(folder / SIMULATION_DIR / RESULTS)
+        s = read_samples(folder / SIMULATION_DIR)  # only the very simulation the validation used
+        if s is not None and (r.get("seed"), r.get("samples")) == (data["simulation"]["seed"],
+                                                                     data["simulation"]["samples"]):
+            prob = (np.arange(QUANTILE_POINTS) + 0.5) / QUANTILE_POINTS
+            data["_sim_quantiles"] = {g: np.quantile(s[f"{g}.max_gap_mm"].to_numpy(), prob)
+                                      for g in data["groups"] if f"{g}.max_gap_mm" in s}
     return data
+
+
+def _quantiles(path: Path, kept, groups) -> dict[str, np.ndarray]:
+    """``simulation.max_gap_quantiles`` of a validation.json, checked: per group a list of numbers."""
+    if not isinstance(kept, dict):
+        raise DataFileError(f"{path}: field simulation.max_gap_quantiles must be a table of groups")
+    out = {}
+    for g, q in kept.items():
+        if g not in groups:
+            continue
+        try:
+            arr = np.asarray(q, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.ndim != 1 or arr.size != QUANTILE_POINTS:
+            raise DataFileError(f"{path}: field simulation.max_gap_quantiles.{printable(g, 40)} must be a list of "
+                                f"{QUANTILE_POINTS} numbers")
+        out[g] = arr
+    return out

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ...errors import DataFileError
+from ...results.distributions import counts_quantiles
+from ...results.validation_folder import QUANTILE_POINTS
 
 __all__ = ["Simulation"]
 
@@ -47,3 +51,16 @@ class Simulation:
         """From a :class:`~tolerance.analysis.accuracy.StudyResult` simulated now."""
         samples = {m: {i: v[i] for i in ("max_gap", "std_gap")} for m, v in result.per_rotor.items()}
         return cls(result.to_dict(), samples, "run", result, result.study)
+
+    def max_gap_quantiles(self, groups) -> dict[str, list[float]] | None:
+        """``{group: quantiles}`` of the simulated max(Δ) of each group the simulation has, at the
+        probabilities (i + ½)/:data:`QUANTILE_POINTS`: numpy's linear quantiles of the samples, else
+        read from the streamed histograms; None with neither."""
+        prob = (np.arange(QUANTILE_POINTS) + 0.5) / QUANTILE_POINTS
+        if self.samples is not None:
+            got = {g: np.quantile(np.asarray(self.samples[g]["max_gap"]), prob) for g in groups if g in self.samples}
+        elif self.counts is not None:
+            got = {g: counts_quantiles(self.counts[g]["max_gap"], prob) for g in groups if g in self.counts}
+        else:
+            return None
+        return {g: [float(v) for v in q] for g, q in got.items()}
