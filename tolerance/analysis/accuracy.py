@@ -22,6 +22,7 @@ from ..study.spec import Study
 from ..study.study_file import load_study, study_from_dict
 from .adaptive import AdaptiveRecord, BlockCheck, plan_for, run_adaptive
 from .provenance import Clock, provenance
+from .simulated_inputs import simulated_inputs
 from .statistics import ModeStatistics
 from .streaming import rank_windows, summary_distributions, summary_statistics
 
@@ -89,6 +90,7 @@ class StudyResult:
                 "measuring_points": s.scenario.circle.n_points,
                 "radius_mm": s.scenario.circle.radius,
             },
+            "inputs": simulated_inputs(s),
             "modes": {name: st.to_dict() for name, st in self.statistics.items()},
             "adaptive": None if self.adaptive is None else self.adaptive.to_dict(),
             "provenance": self.provenance,

@@ -12,6 +12,7 @@ import datetime as _dt
 import math
 
 from .. import __version__
+from ..analysis.simulated_inputs import simulated_inputs
 from ..errors import ReportError
 from ..quantities import ARCSEC, upper_label
 from ..results.names import DISTRIBUTIONS, RESULTS, STUDY
@@ -27,7 +28,7 @@ from ..summaries.accuracy import (
 )
 from . import figures as F
 from .figure_cache import FigureCache, file_stamp
-from .formatting import arcsec, deg, f_decline, f_mm, f_num, f_pct, g, kv, need, unit_label
+from .formatting import arcsec, deg, f_decline, f_mm, f_num, f_pct, g, kv, need
 from .provenance import provenance_rows
 
 __all__ = ["build_context", "check_results", "make_figures"]
@@ -217,7 +218,8 @@ def _adaptive_note(results: dict) -> str:
     return text + line[0].upper() + line[1:] + "."
 
 
-def _rig_tables(study, rig_raw: dict) -> list[dict]:
+def _rig_tables(study, simulated: dict) -> list[dict]:
+    """The D-H table (the geometry of the folder's study) and the inputs as simulated (``results.json``)."""
     rig = study.rig
     chain = rig.chain
     tables = []
@@ -243,15 +245,13 @@ def _rig_tables(study, rig_raw: dict) -> list[dict]:
         "note": (rig.title + (f". {rig.reference}" if rig.reference else "")
                  + ". The joint variable is added to θ (revolute) or d (prismatic)."),
     })
-    e = rig.static_errors.reshape(chain.n_links, 5)
+    inputs = simulated["static_errors"]
     rows = []
-    for i in range(chain.n_links):
-        slot = int(chain.joint_slots[i])
-        cells = [
-            arcsec(e[i, 0]), f"{1000 * e[i, 1]:.2f}", f"{1000 * e[i, 2]:.2f}", arcsec(e[i, 3]), arcsec(e[i, 4]),
-        ]
-        cells[slot] = "motion"
-        rows.append([str(i + 1), rig.joint_names[i], *cells])
+    for i, link in enumerate(inputs["links"]):
+        e = link["values"]
+        cells = [arcsec(e[0]), f"{1000 * e[1]:.2f}", f"{1000 * e[2]:.2f}", arcsec(e[3]), arcsec(e[4])]
+        cells[inputs["parameters"].index(link["motion"])] = "motion"
+        rows.append([str(i + 1), link["joint"], *cells])
     tables.append({
         "caption": "Static (systematic) parameter errors",
         "header": ["link", "joint", "Δθ (″)", "Δd (µm)", "Δa (µm)", "Δα (″)", "Δβ (″)"],
@@ -263,35 +263,43 @@ def _rig_tables(study, rig_raw: dict) -> list[dict]:
             "“motion” marks the joint parameter, whose error is the drive's random motion error."
         ),
     })
-    drives = rig_raw.get("drives", [])
-    sigmas = rig.drives.precision_sigmas
+    tables.append(_drive_table(simulated["motion_errors"]))
+    return tables
+
+
+def _drive_table(motion: dict) -> dict:
+    """Drive precisions and the joints each acts on (Eq. 17), from ``inputs.motion_errors``."""
+    drives: dict[str, list[dict]] = {}
+    for src in motion["sources"]:
+        drives.setdefault(src["drive"], []).append(src)
     rows = []
-    for dr in drives:
-        prec = [(k, v) for k, v in dr.items() if k.startswith("precision_")]
-        text = ", ".join(f"± {v:g} {unit_label(k.removeprefix('precision_'))}" for k, v in prec) or "—"
-        if dr.get("kind") == "elevator_pair":
-            what = (f"elevator pair → {dr['translation_joint']}, {dr['pitch_joint']} "
-                    f"(spacing {dr['spacing_mm']:g} mm, Eq. 17)")
-        else:
-            what = f"joint {dr.get('joint', '?')}"
-        rows.append([dr.get("name", "?"), what, text + " each" if dr.get("kind") == "elevator_pair" else text])
-    jsig = rig.drives.joint_sigma()
+    for name, sources in drives.items():
+        joints = list(dict.fromkeys(j for src in sources for j in src["gains"]))
+        acts = f"joint {joints[0]}" if len(sources) == 1 and len(joints) == 1 else (
+            f"{len(sources)} sources → {', '.join(joints)} (Eq. 17)")
+        precision = ", ".join(dict.fromkeys(_precision(src) for src in sources))
+        rows.append([name, acts, precision + (" each" if len(sources) > 1 else "")])
     sig_text = "; ".join(
-        f"{n} {(1000 * s):.3g} µm" if u == "mm" else f"{n} {s / ARCSEC:.3g}″"
-        for n, s, u in zip(rig.joint_names, jsig, rig.joint_units, strict=True)
+        f"{j['joint']} {(1000 * j['sigma']):.3g} µm" if j["unit"] == "mm" else f"{j['joint']} {j['sigma'] / ARCSEC:.3g}″"
+        for j in motion["joints"]
     )
-    tables.append({
+    return {
         "caption": "Drive precisions (random motion errors)",
         "header": ["drive", "acts on", "precision"],
         "rows": rows,
         "kv": False,
         "left": 2,
-        "note": f"A precision ±p is read as p = {sigmas:g}·σ (normal). Resulting σ of each joint's motion error: {sig_text}.",
-    })
-    return tables
+        "note": (f"A precision ±p is read as p = {motion['precision_sigmas']:g}·σ (normal). Resulting σ of each "
+                 f"joint's motion error: {sig_text}."),
+    }
 
 
-def _scenario_tables(study, results: dict) -> list[dict]:
+def _precision(source: dict) -> str:
+    p = source["precision"]
+    return f"± {1000 * p:g} µm" if source["kind"] == "length" else f"± {p / ARCSEC:g}″"
+
+
+def _scenario_tables(study, results: dict, fixed: dict) -> list[dict]:
     sc = study.scenario
     rig = study.rig
     nominal = ", ".join(
@@ -304,10 +312,10 @@ def _scenario_tables(study, results: dict) -> list[dict]:
     upper = _upper(results)
     rows = [
         {"key": "Nominal docking configuration", "value": nominal},
-        {"key": "Pre-docking stand-off", "value": f"{sc.standoff:g} mm"},
-        {"key": "Fixed-part position scatter σ (x, y, z)", "value": f"{sc.sigma_position:g} mm"},
-        {"key": "Fixed-part tilt scatter σ (α, β)", "value": f"{math.degrees(sc.sigma_tilt):g}°"},
-        {"key": "Fixed-part roll scatter σ (γ)", "value": f"{math.degrees(sc.sigma_roll):g}°"},
+        {"key": "Pre-docking stand-off", "value": f"{fixed['standoff_mm']:g} mm"},
+        {"key": "Fixed-part position scatter σ (x, y, z)", "value": f"{fixed['sigma_position_mm']:g} mm"},
+        {"key": "Fixed-part tilt scatter σ (α, β)", "value": f"{math.degrees(fixed['sigma_tilt_rad']):g}°"},
+        {"key": "Fixed-part roll scatter σ (γ)", "value": f"{math.degrees(fixed['sigma_roll_rad']):g}°"},
         {"key": "Measuring circle", "value": f"{circ.n_points} points on R = {circ.radius:g} mm, phase {math.degrees(circ.phase):g}°"},
         {"key": "Gap", "value": {"axial": "axial (normal distance between end faces, Eq. 3)",
                                  "distance": "3-D point distance"}[model["gap"]]},
@@ -388,6 +396,7 @@ def build_context(
     res = run.results
     check_results(res, str(run.path / RESULTS))
     study = run.study
+    simulated = res.get("inputs") or simulated_inputs(study)  # a results.json of before it recorded them
     title = res["study"].get("title") or res["study"]["name"]
     date = report_date or _dt.date.today().isoformat()
     upper = _upper(res)
@@ -444,7 +453,7 @@ def build_context(
         ),
         "figures": figures or [],
         "figures_note": _figures_note(run),
-        "input_tables": _rig_tables(study, run.rig_raw) + _scenario_tables(study, res),
+        "input_tables": _rig_tables(study, simulated) + _scenario_tables(study, res, simulated["fixed_part"]),
         "provenance": _provenance(run),
         "more_provenance": [{"title": t, "rows": rows} for t, rows in (more_provenance or [])],
         "page_one": page_one,

@@ -20,7 +20,8 @@ from ..errors import ReportError
 from ..results.allocation_folder import load_allocation
 from ..results.diff_folder import load_diff
 from ..results.folder import atomic_write_bytes
-from ..results.names import ALLOCATION_JSON, DIFF_JSON, RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
+from ..results.names import RESULTS, SENSITIVITY_JSON, VALIDATION_JSON
+from ..results.output import folder_kind
 from ..results.run_folder import RunFolder, load_run
 from ..results.sensitivity_folder import load_sensitivity
 from ..results.validation_folder import load_validation
@@ -156,6 +157,16 @@ def render_allocation_html(alloc: dict, path: Path, figure_dir: str = FIGURES, r
                        figure_dir, report_date)
 
 
+#: The report of each kind of results folder that stands alone (:func:`~tolerance.results.output.folder_kind`,
+#: by the result file it holds): its loader and its renderer. A run folder gets the accuracy report.
+STANDALONE = {
+    "sensitivity": (load_sensitivity, render_sensitivity_html),
+    "validation": (load_validation, render_validation_html),
+    "allocation": (load_allocation, render_allocation_html),
+    "diff": (load_diff, render_diff_html),
+}
+
+
 def write_report(
     run_dir, *, html: bool = False, pdf: bool = True, out_dir=None, report_date=None, shown_as=None,
     sensitivity=None, validation=None,
@@ -179,20 +190,13 @@ def write_report(
     shown = Path(shown_as) if shown_as is not None else run_dir
     combined = sensitivity is not None or validation is not None
     cache = None
-    standalone = next((kind for kind, f in (("sensitivity", SENSITIVITY_JSON), ("allocation", ALLOCATION_JSON),
-                                            ("validation", VALIDATION_JSON), ("diff", DIFF_JSON))
-                       if (run_dir / f).is_file() and not (run_dir / RESULTS).is_file()), None)
-    if combined and standalone:
-        raise ReportError(f"{run_dir}: is a {standalone} folder; --sensitivity and --validation add sections to the "
+    kind = folder_kind(run_dir)
+    if combined and kind not in (None, "run"):
+        raise ReportError(f"{run_dir}: is a {kind} folder; --sensitivity and --validation add sections to the "
                           "accuracy report of a 'tolerance run' folder")
-    if (run_dir / SENSITIVITY_JSON).is_file() and not (run_dir / RESULTS).is_file():
-        text, figs = render_sensitivity_html(load_sensitivity(run_dir), shown, report_date=report_date)
-    elif (run_dir / ALLOCATION_JSON).is_file() and not (run_dir / RESULTS).is_file():
-        text, figs = render_allocation_html(load_allocation(run_dir), shown, report_date=report_date)
-    elif (run_dir / VALIDATION_JSON).is_file() and not (run_dir / RESULTS).is_file():
-        text, figs = render_validation_html(load_validation(run_dir), shown, report_date=report_date)
-    elif (run_dir / DIFF_JSON).is_file() and not (run_dir / RESULTS).is_file():
-        text, figs = render_diff_html(load_diff(run_dir), shown, report_date=report_date)
+    if kind in STANDALONE:
+        load, render = STANDALONE[kind]
+        text, figs = render(load(run_dir), shown, report_date=report_date)
     else:
         run = load_run(run_dir)
         run.path = shown

@@ -22,6 +22,7 @@ from ..study.study_file import load_study
 from .distributions import SeriesCounts, read_distributions, write_distributions
 from .folder import write_json
 from .folder_reads import open_own, own_file, read_own
+from .inputs_record import check_inputs
 from .names import DISTRIBUTIONS, PROVENANCE, RESULTS, RIG, SAMPLES_CSV, SAMPLES_PARQUET, STUDY
 from .output import write_folder
 from .resolved import write_inputs
@@ -250,6 +251,7 @@ def load_run(run_dir) -> RunFolder:
     results = read_result(run_dir / RESULTS, "tolerance run", ("schema_version", "modes", "samples", "seed",
                                                               "threshold_mm"))
     check_modes_field(run_dir / RESULTS, results)
+    check_inputs(run_dir / RESULTS, results)
     provenance = read_json(run_dir / PROVENANCE)
     _check_study_copy(run_dir / STUDY)
     try:
