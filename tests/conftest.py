@@ -64,3 +64,15 @@ def paper_study():
 @pytest.fixture(scope="session")
 def scenario(paper_study):
     return paper_study.scenario
+
+
+@pytest.fixture(scope="session")
+def small_run_dir(tmp_path_factory):
+    """A run folder of the paper study (400 rotors, seed 9, samples kept, no report): copy it
+    before changing it."""
+    from tolerance.cli import main
+
+    out = tmp_path_factory.mktemp("small-run") / "run"
+    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "400", "--seed", "9", "--no-report",
+                 "--no-progress", "-q"]) == 0
+    return out

@@ -29,11 +29,8 @@ PROB = (np.arange(QUANTILE_POINTS) + 0.5) / QUANTILE_POINTS
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reads") / "run"
-    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "400", "--seed", "9", "--no-report",
-                 "--no-progress", "-q"]) == 0
-    return out
+def run_dir(small_run_dir):
+    return small_run_dir
 
 
 @pytest.fixture(scope="module")

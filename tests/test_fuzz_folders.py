@@ -29,6 +29,7 @@ from hypothesis import strategies as st
 from tolerance.cli import main
 
 from .conftest import STUDY_FILE
+from .key_paths import key_paths
 
 FUZZ = settings(max_examples=80, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
@@ -68,23 +69,11 @@ def _essence(d: dict) -> dict:
     return {k: d[k] for k in keep}
 
 
-def _paths(obj, prefix=()):
-    """Every key path of a JSON document (objects, array items and leaves)."""
-    if prefix:
-        yield prefix
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield from _paths(v, (*prefix, k))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj[:3]):
-            yield from _paths(v, (*prefix, i))
-
-
 @st.composite
 def _mutation(draw, docs):
     side = draw(st.sampled_from(["a", "b"]))
     name = draw(st.sampled_from(["results.json"] * 3 + ["provenance.json"]))
-    paths = sorted(_paths(docs[side, name]), key=repr)
+    paths = sorted(key_paths(docs[side, name], items=3), key=repr)
     # the fields a diff reads come up often; any other field now and then
     used = [p for p in paths if p[0] in ("samples", "seed", "threshold_mm", "confidence", "study", "modes",
                                          "schema_version", "rng", "set", "engine") and len(p) <= 3]

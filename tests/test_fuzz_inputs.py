@@ -30,6 +30,7 @@ from tolerance.cli import main
 from tolerance.study.schema import field_path
 
 from .conftest import RIG_FILE, ROOT, STUDY_FILE
+from .key_paths import key_paths
 
 BENCH = ROOT / "data" / "measurements" / "zhou2022-bench-synthetic.csv"
 FUZZ = settings(max_examples=50, deadline=None, derandomize=True, database=None,
@@ -50,18 +51,6 @@ UNKNOWN_KEYS = ["colour", "standof_mm", "x\x00y", "Samples"]
 JUNK = ["=", "[", "]", '"', "'", "\x00", "[[", "]]\n", "\n[study]\n", "\n= 1\n", "{", ",", "\ufeff", "\r", "#"]
 
 
-def _paths(obj, prefix=()):
-    """Every key path of a parsed TOML document (tables, array items and leaves)."""
-    if prefix:
-        yield prefix
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield from _paths(v, (*prefix, k))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            yield from _paths(v, (*prefix, i))
-
-
 def _tables(obj, prefix=()):
     if isinstance(obj, dict):
         yield prefix
@@ -80,7 +69,7 @@ def _get(obj, path):
 
 def _toml_mutation(data: dict, text: str):
     """A strategy of (description, key path or None, new file text, numeric-bad?)."""
-    paths = list(_paths(data))
+    paths = list(key_paths(data))
     tables = list(_tables(data))
 
     def replace(path, value, bad):

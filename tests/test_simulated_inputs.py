@@ -24,11 +24,8 @@ UNITS = {"dtheta_arcsec": (0, ARCSEC), "dd_mm": (1, 1.0), "da_mm": (2, 1.0), "da
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("inputs") / "run"
-    assert main(["run", str(STUDY_FILE), "-o", str(out), "--samples", "300", "--seed", "2", "--no-report",
-                 "--no-progress", "-q"]) == 0
-    return out
+def run_dir(small_run_dir):
+    return small_run_dir
 
 
 def test_the_recorded_inputs_are_the_rig_files_as_the_study_scales_them(run_dir):
