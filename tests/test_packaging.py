@@ -45,6 +45,7 @@ def test_every_floor_is_pinned_in_the_lowest_constraints():
 def test_ci_runs_the_number_tests_on_the_lowest_releases_and_the_slow_tests():
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert "constraints-lowest.txt" in ci
-    for test in ("test_regression.py", "test_statistics.py", "test_sensitivity.py", "test_validation.py"):
+    for test in ("test_regression.py", "test_statistics.py", "test_sensitivity.py", "test_validation.py",
+                 "test_report_security.py"):
         assert test in ci, test
     assert "-m slow" in ci
