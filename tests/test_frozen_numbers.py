@@ -102,7 +102,7 @@ def test_the_frozen_files_are_there_and_hold_numbers():
         assert doc, name
     run = _frozen("run")
     assert set(run["modes"]) == {"none", "I", "II-1", "II-2", "II-3"}
-    assert len(run["samples_sha256"]) == 10
+    assert set(run["samples_sha256"]) == {"rotor"} | {f"{m}.{i}_gap_mm" for m in run["modes"] for i in ("max", "std")}
 
 
 if __name__ == "__main__":  # python -m tests.test_frozen_numbers [names…]: freeze anew
