@@ -27,6 +27,13 @@ class Scenario:
     circle: MeasuringCircle
     standoff: float = 0.0  #: pre-docking stand-off s along z (mm); cancels in the gaps
 
+    @property
+    def pose_sigma(self) -> tuple[float, float, float, float, float, float]:
+        """σ of the six fixed-part pose offsets x_F, y_F, z_F, α_F, β_F, γ_F (mm, rad), in the
+        order of :data:`~tolerance.quantities.FIXED_PART_AXES` and of a rotor's pose normals."""
+        p, t = self.sigma_position, self.sigma_tilt
+        return (p, p, p, t, t, self.sigma_roll)
+
 
 @dataclass(frozen=True)
 class ModelOptions:

@@ -91,7 +91,7 @@ class RigModel:
         known_dev = np.zeros((n, chain.n_params))
         sources = np.zeros((n, len(rig.drives.sources)))
         z_pose = np.zeros((n, 6))
-        pose_sigma = np.array([sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll])
+        pose_sigma = np.array(sc.pose_sigma)
         for j, s in enumerate(self.slots):
             if s.kind == "static":
                 static[:, s.index] = X[:, j]
@@ -293,9 +293,7 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
             field = "allocation.variables" if last is None else f"allocation.variables[{last}]"
             raise StudyFileError(where, field, f"{exc} (internal units: mm, rad)") from None
         slots.append(slot)
-    sc = study.scenario
-    sig = [sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll]
-    for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, sig, strict=True)):
+    for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, study.scenario.pose_sigma, strict=True)):
         if s > 0:
             inputs.append(Input(name=f"fixed_part.{axis}", nominal=0.0, tolerance=3.0 * s, k=3.0, fixed=True))
             slots.append(_Slot("fixed_part", j, "length" if j < 3 else "angle", f"fixed_part.{axis}"))

@@ -94,7 +94,7 @@ def dock_rows(task: RowTask, x: np.ndarray, lo: int = 0):
     for j, idx in task.motion_cols:
         dq[:, idx] = x[:, j]
     if task.pose_cols:
-        pose_sigma = np.array([sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll])
+        pose_sigma = np.array(sc.pose_sigma)
         z_pose = np.zeros((n, 6))
         for j, idx in task.pose_cols:
             z_pose[:, idx] = x[:, j] / pose_sigma[idx]

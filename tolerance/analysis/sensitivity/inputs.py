@@ -155,9 +155,7 @@ def resolve_inputs(study: Study, spec=None) -> list[Input]:
             tolerance=tol, k=item.k if item.k is not None else spec.k, unit=unit,
         ))
     if spec.fixed_part == "inputs":
-        sc = study.scenario
-        sig = [sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll]
-        for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, sig, strict=True)):
+        for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, study.scenario.pose_sigma, strict=True)):
             if s > 0:
                 unit = "mm" if j < 3 else "deg"
                 out.append(Input(f"fixed_part.{axis}", f"fixed_part.{axis}", "fixed_part", j, "normal", 3.0 * s, 3.0, unit))
