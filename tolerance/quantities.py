@@ -33,7 +33,7 @@ __all__ = [
     "check_seed",
     "OUTPUTS",
     "output_label",
-    "LINEAR_OUTPUTS",
+    "POSE_OUTPUTS",
     "FIXED_PART_AXES",
     "UPPER_KINDS",
     "upper_label",
@@ -105,8 +105,11 @@ OUTPUTS = {
     "tilt_y": ("tilt about y", "rad", "µrad", 1e6),
 }
 
-#: Outputs that are smooth in the errors; a linear (RSS) contribution applies to them.
-LINEAR_OUTPUTS = ("axial", "tilt_x", "tilt_y")
+#: The outputs that are pose-error components, in the order the engines' ``pose=True`` returns
+#: them (``[dz, tilt about x, tilt about y]``); the other outputs need only the gaps. They are smooth
+#: in the errors, so a linear (RSS) contribution applies to them (max(Δ), σ(Δ) and the pass
+#: indicator have a kink at zero error).
+POSE_OUTPUTS = ("axial", "tilt_x", "tilt_y")
 
 #: The six fixed-part pose offsets, in draw order.
 FIXED_PART_AXES = ("x", "y", "z", "alpha", "beta", "gamma")

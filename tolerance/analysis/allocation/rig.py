@@ -28,9 +28,7 @@ from ...limits import MODES
 from ...model.compensation import parse_mode
 from ...model.kinematics import PARAMETERS
 from ...quantities import FIXED_PART_AXES, UNITS, parameter_kind, unit_kind
-from ...simulation.draws import targets
-from ...simulation.engines import select_engine
-from ...simulation.numpy_engine import simulate_dockings
+from ...simulation.design_rows import DesignColumns, DesignDocking, dock_design_rows
 from ...study.spec import AllocationVariable, Study
 from ..sensitivity.inputs import parse_parameter
 from .costs import Cost
@@ -81,38 +79,24 @@ class RigModel:
             out[lo:lo + _ROWS] = self._dock(X[lo:lo + _ROWS])
         return out
 
+    def docking(self) -> DesignDocking:
+        """The docking model of the rows, with where each column of ``X`` goes (:attr:`slots`)."""
+        def cols(kind):
+            return tuple((j, s.index) for j, s in enumerate(self.slots) if s.kind == kind)
+
+        columns = DesignColumns(static=cols("static"), known="inputs", base="nominal",
+                                identification=cols("identification"), sources=cols("drive"),
+                                fixed_part=cols("fixed_part"))
+        st = self.study
+        return DesignDocking(st.rig, st.scenario, self.modes, st.compensation, st.options, columns)
+
     def _dock(self, X: np.ndarray, *, pose: bool = False) -> np.ndarray:
         """max(Δ) ``(n, m)``; with ``pose`` the gap-relevant pose errors ``(n, m, 3)``
         (``[dz, tilt_x, tilt_y]``, NumPy engine)."""
-        st = self.study
-        rig, chain, sc = st.rig, st.rig.chain, st.scenario
-        n = X.shape[0]
-        static = np.zeros((n, chain.n_params))
-        known_dev = np.zeros((n, chain.n_params))
-        sources = np.zeros((n, len(rig.drives.sources)))
-        z_pose = np.zeros((n, 6))
-        pose_sigma = np.array(sc.pose_sigma)
-        for j, s in enumerate(self.slots):
-            if s.kind == "static":
-                static[:, s.index] = X[:, j]
-            elif s.kind == "identification":
-                known_dev[:, s.index] = X[:, j]
-            elif s.kind == "drive":
-                sources[:, s.index] = X[:, j]
-            else:
-                z_pose[:, s.index] = X[:, j] / pose_sigma[s.index]
-        dq = sources @ rig.drives.G.T
-        known = st.compensation.known_static(rig, static + known_dev)
-        tT = targets(rig, sc, z_pose)
         if pose:
-            res = simulate_dockings(rig, sc, self.modes, st.compensation, st.options, tT, dq, static=static,
-                                    known=known, pose=True)
+            res = dock_design_rows(self.docking(), X, engine="numpy", pose=True)
             return np.stack([res[m.name][3] for m in self.modes], axis=1)
-        fn, name = select_engine(st.options, self.engine, rig)
-        kw = {"static": static, "known": known}
-        if name == "numba":
-            kw["parallel"] = self.threads != 1
-        res = fn(rig, sc, self.modes, st.compensation, st.options, tT, dq, **kw)
+        res = dock_design_rows(self.docking(), X, engine=self.engine, threads=self.threads)
         return np.column_stack([res[m.name][0] for m in self.modes])
 
     def pose_errors(self, X) -> np.ndarray:

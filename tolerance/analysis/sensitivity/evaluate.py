@@ -18,45 +18,29 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ...model.compensation import Compensation
-from ...model.rig import Rig
-from ...model.scenario import ModelOptions, Scenario
-from ...quantities import LINEAR_OUTPUTS
+from ...quantities import POSE_OUTPUTS
 from ...simulation.backends import DASK_MIN_CHUNK, Backend, DaskBackend, LocalBackend, overlap
-from ...simulation.draws import targets
-from ...simulation.engines import numba_threads, select_engine
+from ...simulation.design_rows import DesignColumns, DesignDocking, dock_design_rows
+from ...simulation.engines import select_engine
 from .design import SensitivitySetup
 
-__all__ = ["evaluate", "linear_contributions", "RowTask", "row_task", "dock_rows", "row_ranges", "ROW_CHUNK",
-           "POSE_OUTPUTS"]
+__all__ = ["evaluate", "linear_contributions", "RowTask", "row_task", "dock_rows", "row_ranges", "ROW_CHUNK"]
 
 #: Design rows per job in this process or a local worker process (memory bound; never changes the numbers).
 ROW_CHUNK = 16384
-#: Outputs read from the pose components of the engines' ``pose=True`` (``[dz, tilt x, tilt y]``, in
-#: this order); the others need only the gaps, and without one of these the engines skip the pose.
-POSE_OUTPUTS = ("axial", "tilt_x", "tilt_y")
 
 
 @dataclass(frozen=True)
 class RowTask:
     """What docking design rows needs, apart from the rows: small and picklable, the same for every job.
 
-    ``static_cols``, ``motion_cols`` and ``pose_cols`` pair a design column with the index it sets
-    (of the static error vector, the joints, the six fixed-part pose normals); ``threads`` are the
-    compiled kernel's threads in the process that runs the job (1: the serial kernel).
+    ``docking`` is the model and where each design column goes (:class:`~tolerance.simulation.design_rows.DesignDocking`);
+    ``threads`` are the compiled kernel's threads in the process that runs the job (1: the serial kernel).
     """
 
-    rig: Rig
-    scenario: Scenario
-    modes: tuple
-    comp: Compensation
-    options: ModelOptions
+    docking: DesignDocking
     threshold: float
     outputs: tuple[str, ...]
-    known_static: str
-    static_cols: tuple[tuple[int, int], ...]
-    motion_cols: tuple[tuple[int, int], ...]
-    pose_cols: tuple[tuple[int, int], ...]
     engine: str = "auto"
     threads: int = 1
 
@@ -68,9 +52,10 @@ def row_task(su: SensitivitySetup, *, engine: str = "auto", threads: int = 1) ->
     def cols(kind):
         return tuple((j, int(i.index)) for j, i in enumerate(su.inputs) if i.kind == kind)
 
-    return RowTask(study.rig, study.scenario, tuple(su.modes), study.compensation, study.options,
-                   float(study.threshold), tuple(su.outputs), su.known_static, cols("static"), cols("motion"),
-                   cols("fixed_part"), engine, int(threads))
+    columns = DesignColumns(static=cols("static"), known=su.known_static, joints=cols("motion"),
+                            fixed_part=cols("fixed_part"))
+    docking = DesignDocking(study.rig, study.scenario, tuple(su.modes), study.compensation, study.options, columns)
+    return RowTask(docking, float(study.threshold), tuple(su.outputs), engine, int(threads))
 
 
 def dock_rows(task: RowTask, x: np.ndarray, lo: int = 0):
@@ -80,37 +65,12 @@ def dock_rows(task: RowTask, x: np.ndarray, lo: int = 0):
     Top level, so that a worker process or a Dask worker runs it; a row's numbers do not
     depend on the other rows of ``x``.
     """
-    rig, sc, chain = task.rig, task.scenario, task.rig.chain
-    fn, used = select_engine(task.options, task.engine, rig)
     x = np.asarray(x, dtype=float)
     n = x.shape[0]
-    static = np.broadcast_to(rig.static_errors, (n, chain.n_params)).copy()
-    for j, idx in task.static_cols:
-        if task.known_static == "inputs":
-            static[:, idx] = x[:, j]  # the input is the (identified) static error
-        else:
-            static[:, idx] += x[:, j]  # the input is an unidentified deviation from the rig's value
-    dq = np.zeros((n, chain.n_links))
-    for j, idx in task.motion_cols:
-        dq[:, idx] = x[:, j]
-    if task.pose_cols:
-        pose_sigma = np.array(sc.pose_sigma)
-        z_pose = np.zeros((n, 6))
-        for j, idx in task.pose_cols:
-            z_pose[:, idx] = x[:, j] / pose_sigma[idx]
-        tT = targets(rig, sc, z_pose)
-    else:  # the fixed part at its nominal pose: one target, the same bits as n rows of zero normals
-        tT = np.repeat(targets(rig, sc, np.zeros((1, 6))), n, axis=0)  # owned and writable, as every tT
-    known = task.comp.known_static(rig, static) if task.known_static == "inputs" else None
     pose = any(o in POSE_OUTPUTS for o in task.outputs)
-    kw = dict(static=static, known=known, pose=pose)
-    if used == "numba" and task.threads > 1:
-        with numba_threads(task.threads):
-            res = fn(rig, sc, task.modes, task.comp, task.options, tT, dq, parallel=True, **kw)
-    else:
-        res = fn(rig, sc, task.modes, task.comp, task.options, tT, dq, **kw)
+    res = dock_design_rows(task.docking, x, engine=task.engine, threads=task.threads, pose=pose)
     out, outside = {}, {}
-    for m in task.modes:
+    for m in task.docking.modes:
         mx, sd, ok = res[m.name][:3]
         values = {}
         for o in task.outputs:
@@ -182,12 +142,12 @@ def linear_contributions(su: SensitivitySetup, *, engine: str = "auto") -> dict:
     ``g_i`` is the derivative of the output with respect to input ``i`` at the
     nominal point (all inputs zero), by central differences of the same model with
     step ±σ_i (exact for a linear output, a secant over ±1σ otherwise). Only for the
-    smooth outputs :data:`LINEAR_OUTPUTS`; max(Δ), σ(Δ) and the pass indicator are
+    smooth outputs :data:`~tolerance.quantities.POSE_OUTPUTS`; max(Δ), σ(Δ) and the pass indicator are
     not linear in the errors (they have a kink at zero error). Its 2D rows are docked in
     this process by the serial kernel of ``engine``.
     Returns ``{mode: {output: {"gradient": (D,), "sigma": (D,), "share": (D,), "rss": float}}}``.
     """
-    outs = [o for o in su.outputs if o in LINEAR_OUTPUTS]
+    outs = [o for o in su.outputs if o in POSE_OUTPUTS]
     if not outs:
         return {}
     d = len(su.inputs)
