@@ -37,7 +37,7 @@ from tolerance.analysis.allocation.model import linearise
 from tolerance.analysis.allocation.problem import build_problem
 from tolerance.analysis.allocation.sampling import block_normals, crn_draws, verification_seed
 from tolerance.errors import ToleranceError
-from tolerance.summary import Summary, Table
+from tolerance.summaries import Summary, Table
 
 SEED = 12345
 FAST = {"verify_samples": 200_000}

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import tolerance
-from tolerance.summary import Summary
+from tolerance.summaries import Summary
 
 from .conftest import ROOT, STUDY_FILE
 

@@ -221,7 +221,7 @@ def test_same_seed_same_allocation_and_report_rerenders(small_run, tmp_path):
     import dataclasses
 
     import tolerance
-    from tolerance.summary import Summary
+    from tolerance.summaries import Summary
 
     p, out, a = small_run
     res = tolerance.run_allocation(load_study(out / "study.toml"), tradeoff=False)

@@ -11,7 +11,7 @@ import pytest
 # not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
 from tolerance.analysis.sensitivity.design import setup as sensitivity_setup
 from tolerance.analysis.sensitivity.evaluate import evaluate, linear_contributions
-from tolerance.analysis.sensitivity.inputs import Input
+from tolerance.analysis.sensitivity.inputs import UncertainInput
 from tolerance.analysis.sensitivity.run import run_sensitivity
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
@@ -83,7 +83,7 @@ def _ishigami(X, a=7.0, b=0.1):
 def test_ishigami_through_the_same_engine(sens_study):
     """Known indices (a = 7, b = 0.1): S1 = .3139 .4424 0; ST = .5576 .4424 .2437."""
     base = sensitivity_setup(sens_study, samples=4096)
-    inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", math.pi, 3.0, "rad") for j in range(3))
+    inputs = tuple(UncertainInput(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", math.pi, 3.0, "rad") for j in range(3))
     su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",), second_order=True)
     res = run_sensitivity(su, model=lambda X: {"none": {"axial": _ishigami(X)}})
     e = {r["input"]: r for r in res.indices["none"]["axial"]["ranking"]}
@@ -101,7 +101,7 @@ def test_ishigami_through_the_same_engine(sens_study):
 
 def test_morris_on_a_linear_model_and_its_effects(sens_study):
     base = sensitivity_setup(sens_study, method="morris", samples=40)
-    inputs = tuple(Input(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(4))
+    inputs = tuple(UncertainInput(f"x{j + 1}", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(4))
     su = replace(base, inputs=inputs, modes=(base.modes[0],), outputs=("axial",))
     coef = np.array([3.0, -1.0, 0.5, 0.0])
     res = run_sensitivity(su, model=lambda X: {"none": {"axial": X @ coef}})
@@ -142,16 +142,16 @@ def test_distributions_have_the_stated_spread():
 
     u = (np.arange(200_000) + 0.5) / 200_000
     for dist in ("uniform", "normal", "truncnorm", "triangular"):
-        inp = Input("p", "p", "static", 0, dist, 2.0, 3.0, "mm")
+        inp = UncertainInput("p", "p", "static", 0, dist, 2.0, 3.0, "mm")
         x = inp.ppf(u)
         assert x.std() == pytest.approx(inp.std, rel=2e-3), dist
         if dist != "normal":
             assert x.min() >= -2.0 and x.max() <= 2.0
-    assert Input("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").std == 1.0
+    assert UncertainInput("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").std == 1.0
     tn = stats.truncnorm(-3, 3, scale=1.0)
-    assert Input("p", "p", "static", 0, "truncnorm", 3.0, 3.0, "mm").std == pytest.approx(tn.std())
+    assert UncertainInput("p", "p", "static", 0, "truncnorm", 3.0, 3.0, "mm").std == pytest.approx(tn.std())
     # Morris levels of a normal input stay inside ±t
-    b = Input("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").ppf(np.array([0.0, 1.0]), bounded=True)
+    b = UncertainInput("p", "p", "static", 0, "normal", 3.0, 3.0, "mm").ppf(np.array([0.0, 1.0]), bounded=True)
     np.testing.assert_allclose(b, [-3.0, 3.0])
 
 
@@ -318,7 +318,7 @@ def test_known_static_rig_means_unidentified_deviations(sens_study):
 
 def test_bounded_normal_stays_in_band_for_large_k():
     for k in (3.0, 8.0, 8.5, 10.0, 20.0):
-        x = Input("p", "p", "static", 0, "normal", 1.0, k, "mm").ppf(np.array([0, 1 / 3, 2 / 3, 1.0]), bounded=True)
+        x = UncertainInput("p", "p", "static", 0, "normal", 1.0, k, "mm").ppf(np.array([0, 1 / 3, 2 / 3, 1.0]), bounded=True)
         assert np.all(np.isfinite(x)) and x[0] == pytest.approx(-1.0) and x[-1] == pytest.approx(1.0)
         assert x[1] == pytest.approx(-x[2])
 

@@ -10,7 +10,7 @@ import pytest
 # setup not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
 from tolerance.analysis.sensitivity.design import draw_rows, sample
 from tolerance.analysis.sensitivity.design import setup as sensitivity_setup
-from tolerance.analysis.sensitivity.inputs import Input
+from tolerance.analysis.sensitivity.inputs import UncertainInput
 from tolerance.analysis.sensitivity.reliability import MIN_MINORITY_ROWS, NOISE_RTOL
 from tolerance.analysis.sensitivity.run import run_sensitivity
 from tolerance.report import sensitivity_figures as F
@@ -29,7 +29,7 @@ def base():
 
 
 def _toy(base, method, d, samples, outputs=("pass",)):
-    inputs = tuple(Input(f"x{j + 1}.da", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(d))
+    inputs = tuple(UncertainInput(f"x{j + 1}.da", f"x{j + 1}", "custom", j, "uniform", 1.0, 3.0, "mm") for j in range(d))
     return replace(base, method=method, inputs=inputs, modes=(base.modes[0],), outputs=outputs,
                    design_size=samples, second_order=False)
 

@@ -14,8 +14,8 @@ import re
 import pytest
 
 from tolerance.cli import main
+from tolerance.summaries import Summary, Table
 from tolerance.summaries.allocation import allocation_summary
-from tolerance.summary import Summary, Table
 from tolerance.terminal import escape_controls
 
 from .conftest import STUDY_FILE

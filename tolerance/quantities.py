@@ -111,7 +111,8 @@ OUTPUTS = {
 #: indicator have a kink at zero error).
 POSE_OUTPUTS = ("axial", "tilt_x", "tilt_y")
 
-#: The six fixed-part pose offsets, in draw order.
+#: The six axes of the fixed part's pose offset, in draw order: they name the fixed-part inputs
+#: (``fixed_part.x`` …) and a rotor's pose normals (``x_F`` …, :func:`~tolerance.simulation.random.draw_order`).
 FIXED_PART_AXES = ("x", "y", "z", "alpha", "beta", "gamma")
 
 

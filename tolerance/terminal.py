@@ -3,7 +3,7 @@
 Titles, names, notes and paths come from files and command lines that someone else may have
 written. Printed raw, an ESC or CSI sequence in them sets the window title, clears the
 screen or rewrites earlier lines; a bidirectional override reorders what the reader sees.
-Everything the command line prints (:class:`tolerance.summary.Summary`, the "results written
+Everything the command line prints (:class:`tolerance.summaries.Summary`, the "results written
 to" lines, the error lines) passes through :func:`escape_controls`, which writes such
 characters as Python escapes (``\\x1b``, ``\\x9b``, ``\\u202e``): visible, inert, and still
 telling the reader what was there.

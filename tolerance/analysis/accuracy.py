@@ -129,7 +129,7 @@ class StudyResult:
         return pd.DataFrame(data)
 
     def summary(self):
-        """The results table in the paper's form (:class:`~tolerance.summary.Summary`)."""
+        """The results table in the paper's form (:class:`~tolerance.summaries.Summary`)."""
         from ..summaries.accuracy import accuracy_summary
 
         return accuracy_summary(self.to_dict())

@@ -2,8 +2,9 @@
 
 Randomness is organised in fixed-size random blocks of :data:`RNG_BLOCK` rotors.
 Block ``b`` draws its numbers from ``SeedSequence(seed, spawn_key=(b,))`` with PCG64,
-always in the same order: per rotor the six fixed-part pose normals x, y, z, α_F,
-β_F, γ_F (:data:`POSE_DRAWS`), then one normal per drive source of the rig. A
+always in the same order: per rotor the six fixed-part pose normals x_F, y_F, z_F, α_F,
+β_F, γ_F (one per axis of :data:`~tolerance.quantities.FIXED_PART_AXES`), then one normal
+per drive source of the rig (:func:`draw_order`). A
 rotor's numbers therefore depend only on the seed and its index, never on how many
 rotors are processed at once or by how many workers or threads.
 """
@@ -12,22 +13,24 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RNG_BLOCK", "N_POSE_NORMALS", "POSE_DRAWS", "BIT_GENERATOR", "SEEDING", "block_normals",
+from ..quantities import FIXED_PART_AXES
+
+__all__ = ["RNG_BLOCK", "N_POSE_NORMALS", "BIT_GENERATOR", "SEEDING", "block_normals",
            "fill_normals", "fill_blocks", "draw_order"]
 
 #: Rotors per random block. Part of the definition of a seed's random numbers:
 #: changing it changes every result, so it is a constant, recorded in provenance.
 RNG_BLOCK = 4096
-#: The fixed-part pose normals drawn first for each rotor.
-POSE_DRAWS = ("x_F", "y_F", "z_F", "alpha_F", "beta_F", "gamma_F")
-N_POSE_NORMALS = len(POSE_DRAWS)
+#: The fixed-part pose normals drawn first for each rotor, one per axis.
+N_POSE_NORMALS = len(FIXED_PART_AXES)
 BIT_GENERATOR = "PCG64"
 SEEDING = "SeedSequence(seed, spawn_key=(block,))"
 
 
 def draw_order(drive_sources) -> list[str]:
-    """Names of a rotor's random numbers in draw order."""
-    return [*POSE_DRAWS, *drive_sources]
+    """Names of a rotor's random numbers in draw order: the fixed-part pose normals ``x_F`` …
+    ``gamma_F``, then the drive sources."""
+    return [*(f"{axis}_F" for axis in FIXED_PART_AXES), *drive_sources]
 
 
 def block_normals(seed: int, block: int, n_rotors: int, n_columns: int) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..quantities import INDEX_SYMBOL, upper_label
-from ..summary import Summary, Table
+from .layout import Summary, Table
 
 __all__ = ["accuracy_summary", "capability_table", "few_rotors_warning", "FEW_ROTORS", "fmt_interval", "fmt_mm", "fmt_pct",
            "adaptive_line", "adaptive_cap_warning", "fmt_delta"]

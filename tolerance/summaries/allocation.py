@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..summary import Summary, Table
+from .layout import Summary, Table
 
 __all__ = ["allocation_summary", "UNIT_LABEL"]
 

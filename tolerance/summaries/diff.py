@@ -8,7 +8,7 @@ from __future__ import annotations
 import tomli_w
 
 from ..quantities import INDEX_SYMBOL, INDEXES, index_field
-from ..summary import Summary, Table
+from .layout import Summary, Table
 
 __all__ = ["diff_summary", "toml_text", "pairing_text", "mean_rows", "qualified_rows", "change_rows"]
 

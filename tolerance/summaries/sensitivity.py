@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..quantities import OUTPUTS
-from ..summary import Summary, Table
+from .layout import Summary, Table
 from .sensitivity_numbers import clip_note, index_cell, reliability_text, reliable, sig3
 
 __all__ = ["sensitivity_summary"]

@@ -9,7 +9,7 @@ import math
 import textwrap
 
 from ..quantities import INDEX_SYMBOL, INDEXES, index_field
-from ..summary import Summary, Table
+from .layout import Summary, Table
 
 __all__ = ["validation_summary", "verdict_text", "overall_verdict", "interpretation", "CRITERION_NAMES",
            "VERDICT_LABELS", "streamed_note"]

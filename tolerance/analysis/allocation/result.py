@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ...summary import Summary, Table
+from ...summaries.layout import Summary, Table
 from .baseline import Baseline
 from .inputs import Input, Requirement
 from .verify import Verification

@@ -198,7 +198,7 @@ class RigAllocation:
         return pd.DataFrame([{k: v for k, v in row.items() if k != "inputs"} for row in d["variables"]])
 
     def summary(self):
-        """Allocated against start tolerances, cost, baseline, verification and trade-off (:class:`~tolerance.summary.Summary`)."""
+        """Allocated against start tolerances, cost, baseline, verification and trade-off (:class:`~tolerance.summaries.Summary`)."""
         from ...summaries.allocation import allocation_summary
 
         return allocation_summary(self.to_dict())

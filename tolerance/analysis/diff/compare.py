@@ -57,7 +57,7 @@ class DiffResult:
         return self.content["paired"]
 
     def summary(self):
-        """The console text (:class:`~tolerance.summary.Summary`)."""
+        """The console text (:class:`~tolerance.summaries.Summary`)."""
         from ...summaries.diff import diff_summary
 
         return diff_summary(self.to_dict())

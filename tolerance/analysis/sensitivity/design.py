@@ -13,7 +13,7 @@ from ...model.compensation import parse_mode
 from ...study.spec import Study
 from ...study.study_file import load_study
 from ..provenance import choose_seed
-from .inputs import Input, resolve_inputs
+from .inputs import UncertainInput, resolve_inputs
 
 __all__ = ["SensitivitySetup", "setup", "salib_seed", "first_order_rows", "draw_rows", "sample"]
 
@@ -26,7 +26,7 @@ class SensitivitySetup:
     method: str
     modes: tuple
     outputs: tuple[str, ...]
-    inputs: tuple[Input, ...]
+    inputs: tuple[UncertainInput, ...]
     design_size: int  #: Sobol: base samples N (a power of two); Morris: trajectories r
     second_order: bool
     bootstrap: int
@@ -39,7 +39,7 @@ class SensitivitySetup:
 
     @property
     def problem(self) -> dict:
-        """SALib's problem on the unit hypercube (inputs mapped by :meth:`Input.ppf`)."""
+        """SALib's problem on the unit hypercube (inputs mapped by :meth:`UncertainInput.ppf`)."""
         return {
             "num_vars": len(self.inputs),
             "names": [i.name for i in self.inputs],

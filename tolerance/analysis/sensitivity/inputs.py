@@ -15,14 +15,16 @@ from ...quantities import FIXED_PART_AXES, UNITS, parameter_kind
 from ...study.schema import to_internal
 from ...study.spec import Study
 
-__all__ = ["Input", "parse_parameter", "resolve_inputs", "is_length"]
+__all__ = ["UncertainInput", "parse_parameter", "resolve_inputs", "is_length"]
 
 _LINK_RE = re.compile(r"^link([1-9][0-9]*)\.d([a-z]+)$")
 
 
 @dataclass(frozen=True)
-class Input:
-    """One uncertain input: a parameter error (or fixed-part offset) and its distribution.
+class UncertainInput:
+    """One uncertain input of a sensitivity study: a parameter error (or fixed-part offset), where it
+    goes in the rig and its distribution (an allocation's inputs, with costs and bounds, are
+    :class:`tolerance.allocation.Input`).
 
     ``tolerance`` is ±t in internal units (mm or rad). Distributions:
     ``uniform`` on [−t, t]; ``normal`` with σ = t/k; ``truncnorm`` with σ = t/k cut
@@ -119,12 +121,12 @@ def parse_parameter(name: str, rig) -> tuple[str, str, str, int]:
     return canonical, f"{joint}.d{param}", "static", link * 5 + slot
 
 
-def resolve_inputs(study: Study, spec=None) -> list[Input]:
+def resolve_inputs(study: Study, spec=None) -> list[UncertainInput]:
     """The inputs of the study's ``[sensitivity]`` table, validated against its rig."""
     spec = spec or study.sensitivity
     where = Path(study.path or "<study>")
     rig = study.rig
-    out: list[Input] = []
+    out: list[UncertainInput] = []
     seen: dict[str, int] = {}
     for i, item in enumerate(spec.inputs):
         fpath = f"sensitivity.inputs[{i}]"
@@ -149,7 +151,7 @@ def resolve_inputs(study: Study, spec=None) -> list[Input]:
                 f"{name} is a{'n' if want == 'angle' else ''} {want} error; give its tolerance in "
                 f"{'mm or um' if want == 'length' else 'arcsec, deg, urad or rad'}; got {value}",
             ) from None
-        out.append(Input(
+        out.append(UncertainInput(
             name=name, alias=alias, kind=kind, index=index,
             distribution=item.distribution or spec.distribution,
             tolerance=tol, k=item.k if item.k is not None else spec.k, unit=unit,
@@ -158,11 +160,12 @@ def resolve_inputs(study: Study, spec=None) -> list[Input]:
         for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, study.scenario.pose_sigma, strict=True)):
             if s > 0:
                 unit = "mm" if j < 3 else "deg"
-                out.append(Input(f"fixed_part.{axis}", f"fixed_part.{axis}", "fixed_part", j, "normal", 3.0 * s, 3.0, unit))
+                out.append(UncertainInput(f"fixed_part.{axis}", f"fixed_part.{axis}", "fixed_part", j, "normal",
+                                          3.0 * s, 3.0, unit))
     return out
 
 
-def is_length(i: Input) -> bool:
+def is_length(i: UncertainInput) -> bool:
     """True if the input is a length (mm), False if an angle (rad)."""
     if i.kind == "fixed_part":
         return i.index < 3

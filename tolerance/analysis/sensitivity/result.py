@@ -77,7 +77,7 @@ class SensitivityResult:
         return pd.DataFrame(rows)
 
     def summary(self, top: int = 8):
-        """The top contributors per mode and output (:class:`~tolerance.summary.Summary`)."""
+        """The top contributors per mode and output (:class:`~tolerance.summaries.Summary`)."""
         from ...summaries.sensitivity import sensitivity_summary
 
         return sensitivity_summary(self.to_dict(), top=top)

@@ -4,7 +4,7 @@ A sensitivity study is a study file with a ``[sensitivity]`` table
 (``docs/sensitivity.md``). Each input is one of the rig's 30 parameter errors (24
 static, 6 motion) — or, optionally, one of the six fixed-part pose offsets — with a
 distribution derived from its tolerance ±t. SALib makes the design on the unit
-hypercube; :meth:`Input.ppf` maps each column to the input's distribution; the
+hypercube; :meth:`UncertainInput.ppf` maps each column to the input's distribution; the
 design's rows are docked by the same engine as the Monte Carlo (one row = one rotor;
 the compiled kernel where it applies) on the same backend (this process, worker
 processes or a Dask cluster, :mod:`tolerance.simulation.backends`); SALib estimates the

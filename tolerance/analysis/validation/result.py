@@ -94,7 +94,7 @@ class ValidationResult:
         return pd.DataFrame(rows)
 
     def summary(self):
-        """Per-group table and the verdicts (:class:`~tolerance.summary.Summary`)."""
+        """Per-group table and the verdicts (:class:`~tolerance.summaries.Summary`)."""
         from ...summaries.validation import validation_summary
 
         return validation_summary(self.to_dict())

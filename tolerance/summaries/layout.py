@@ -16,7 +16,7 @@ from __future__ import annotations
 import html
 from dataclasses import dataclass, field
 
-from .terminal import escape_controls
+from ..terminal import escape_controls
 
 __all__ = ["Summary", "Table"]
 
