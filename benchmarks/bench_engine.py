@@ -257,7 +257,7 @@ def memory_child(study_path, samples, chunk_size, engine):
     import resource
     import tracemalloc
 
-    from tolerance.analysis.statistics import mode_statistics
+    from tolerance.statistics.indexes import mode_statistics
 
     study = load_study(study_path)
     args = (study.rig, study.scenario, study.modes, study.compensation, study.options)

@@ -6,8 +6,8 @@ import pytest
 from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
 
-from tolerance.analysis.capability import capability, quantile_interval
-from tolerance.analysis.statistics import mode_statistics
+from tolerance.statistics.capability import capability, quantile_interval
+from tolerance.statistics.indexes import mode_statistics
 
 
 def _modes(x, threshold):
@@ -79,7 +79,7 @@ def test_too_few_values_leave_the_quantile_interval_open_not_at_the_extreme():
 
     from scipy import stats
 
-    from tolerance.analysis.capability import quantile_interval
+    from tolerance.statistics.capability import quantile_interval
 
     need = math.ceil(math.log(0.025) / math.log(0.975))
     rng = np.random.default_rng(2)

@@ -25,7 +25,7 @@ from tolerance.results.distributions import (
     distributions_bytes,
 )
 from tolerance.results.run_folder import load_run, write_run
-from tolerance.simulation.block_summary import MANTISSA_BITS, bin_of
+from tolerance.statistics.block_summary import MANTISSA_BITS, bin_of
 
 from .conftest import STUDY_FILE
 

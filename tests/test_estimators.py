@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
 
-from tolerance.analysis.estimators import (
+from tolerance.statistics.estimators import (
     moment_shape,
     normal_quantile,
     quantile_ranks,

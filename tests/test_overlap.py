@@ -8,12 +8,12 @@ import time
 import numpy as np
 import pytest
 
-from tolerance.analysis.streaming import rank_windows, summary_statistics
 from tolerance.simulation import cancel
 from tolerance.simulation import monte_carlo as mc_module
 from tolerance.simulation.backends import OVERLAP, LocalBackend, overlap
 from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
 from tolerance.simulation.random import RNG_BLOCK
+from tolerance.statistics.streaming import rank_windows, summary_statistics
 
 
 class Spy:

@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
 
-from tolerance.analysis.statistics import decline_pct, describe, mode_statistics
+from tolerance.statistics.indexes import decline_pct, describe, mode_statistics
 
 
 @pytest.fixture

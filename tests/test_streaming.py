@@ -11,17 +11,12 @@ import pytest
 from scipy import stats
 
 from tolerance.analysis.accuracy import run_study
-from tolerance.analysis.statistics import mode_statistics
-from tolerance.analysis.streaming import (
-    interpolate,
-    percentile_ranks,
-    rank_windows,
-    summary_statistics,
-)
 from tolerance.cli import main
 from tolerance.results.run_folder import load_run
 from tolerance.results.samples_writer import SamplesWriter
-from tolerance.simulation.block_summary import (
+from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
+from tolerance.simulation.random import RNG_BLOCK
+from tolerance.statistics.block_summary import (
     bin_of,
     log_moments,
     merge,
@@ -29,8 +24,13 @@ from tolerance.simulation.block_summary import (
     select,
     summarise,
 )
-from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
-from tolerance.simulation.random import RNG_BLOCK
+from tolerance.statistics.indexes import mode_statistics
+from tolerance.statistics.streaming import (
+    interpolate,
+    percentile_ranks,
+    rank_windows,
+    summary_statistics,
+)
 
 from .conftest import STUDY_FILE
 

@@ -142,7 +142,7 @@ def _sim(n=4000, seed=0, shift=1.0):
         mx = rng.gamma(9.0, scale / 9.0, n)
         sd = mx / 3.1 * rng.uniform(0.9, 1.1, n)
         samples[g] = {"max_gap": mx, "std_gap": sd}
-    from tolerance.analysis.statistics import mode_statistics
+    from tolerance.statistics.indexes import mode_statistics
 
     st = mode_statistics({g: {"max_gap": v["max_gap"], "std_gap": v["std_gap"]} for g, v in samples.items()}, threshold=0.08)
     modes = {g: s.to_dict() for g, s in st.items()}

@@ -16,7 +16,7 @@ from tolerance.analysis.validation.streamed import (
 from tolerance.analysis.validation.tests import two_sample_tests
 from tolerance.cli import main
 from tolerance.results.distributions import SeriesCounts
-from tolerance.simulation.block_summary import MANTISSA_BITS, bin_of
+from tolerance.statistics.block_summary import MANTISSA_BITS, bin_of
 
 from .conftest import ROOT, STUDY_FILE
 

@@ -30,6 +30,7 @@ __all__ = [
     "parameter_kind",
     "joint_kind",
     "MAX_SEED",
+    "RNG_BLOCK",
     "check_seed",
     "OUTPUTS",
     "output_label",
@@ -85,6 +86,11 @@ def joint_kind(joint_unit: str) -> str:
 
 #: Seeds are stored in TOML, whose integers are signed 64-bit.
 MAX_SEED = 2**63 - 1
+#: Rotors per random block: a seed's random numbers are drawn block by block
+#: (:mod:`tolerance.simulation.random`) and a run's values are summarised block by block
+#: (:mod:`tolerance.statistics.block_summary`). Part of the definition of a seed's random
+#: numbers: changing it changes every result, so it is a constant, recorded in provenance.
+RNG_BLOCK = 4096
 
 
 def check_seed(seed: int) -> int:

@@ -13,17 +13,17 @@ import numpy as np
 from ..errors import ToleranceError
 from ..quantities import INDEXES, index_field
 from ..simulation.backends import DASK_MIN_CHUNK, chunks_here, open_backend
-from ..simulation.block_summary import merge_selected, select, summarise
 from ..simulation.engines import engine_loader, resolve_engine
 from ..simulation.memory import check_memory, run_bytes
 from ..simulation.monte_carlo import monte_carlo, summarise_run
 from ..simulation.random import BIT_GENERATOR, RNG_BLOCK, SEEDING, draw_order
+from ..statistics.block_summary import merge_selected, select, summarise
+from ..statistics.indexes import ModeStatistics
+from ..statistics.streaming import rank_windows, summary_distributions, summary_statistics
 from ..study.spec import Study
 from ..study.study_file import load_study, study_from_dict
 from .adaptive import AdaptiveRecord, BlockCheck, plan_for, run_adaptive
 from .provenance import Clock, provenance
-from .statistics import ModeStatistics
-from .streaming import rank_windows, summary_distributions, summary_statistics
 
 __all__ = ["run_study", "StudyResult"]
 
@@ -41,7 +41,7 @@ class StudyResult:
         None if the run kept no samples in memory (``run_study(keep_samples=False)``, or samples
         written block by block with ``on_block``).
     statistics : dict
-        Per-mode :class:`~tolerance.analysis.statistics.ModeStatistics`.
+        Per-mode :class:`~tolerance.statistics.indexes.ModeStatistics`.
     provenance : dict
         Versions, file hashes, seed and its source, rotors, engine, wall time, command.
     adaptive : AdaptiveRecord or None
@@ -49,7 +49,7 @@ class StudyResult:
         for a fixed number of rotors.
     distributions : dict or None
         The distribution data of the figures, from the merged block summaries
-        (:func:`~tolerance.analysis.streaming.summary_distributions`): written to the run folder as
+        (:func:`~tolerance.statistics.streaming.summary_distributions`): written to the run folder as
         ``distributions.json.gz``, so that a report draws its histograms and CDFs without samples.
     """
 

@@ -32,9 +32,9 @@ import numpy as np
 from ..errors import StudyFileError
 from ..quantities import INDEXES, index_field
 from ..simulation.random import RNG_BLOCK
+from ..statistics.estimators import normal_quantile, wilson_interval
 from ..study.overrides import attribute_to_overrides
 from ..study.spec import Study
-from .estimators import normal_quantile, wilson_interval
 
 __all__ = ["coverage_trials", "block_size", "numerical_tolerance", "interval_ends", "wilson_half_width",
            "AdaptivePlan", "plan_for", "BlockCheck", "AdaptiveRecord", "Stabilisation", "run_adaptive",

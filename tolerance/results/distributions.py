@@ -67,7 +67,7 @@ def _series_doc(d: dict) -> dict:
 
 
 def distributions_bytes(data: dict, samples: int) -> bytes:
-    """The file's bytes for ``data`` (:func:`~tolerance.analysis.streaming.summary_distributions`) of a run of
+    """The file's bytes for ``data`` (:func:`~tolerance.statistics.streaming.summary_distributions`) of a run of
     ``samples`` rotors: JSON with ``schema_version`` first, gzip-compressed without a time stamp."""
     doc = {"schema_version": SCHEMA_VERSION[DISTRIBUTIONS], "kind": "distributions", "samples": int(samples),
            "grid": json_safe(data["grid"]), "histogram_top_pct": float(data["histogram_top_pct"]),

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 
 from ..errors import ToleranceError
-from .block_summary import SUMMARY_BYTES_PER_BLOCK
+from ..statistics.block_summary import SUMMARY_BYTES_PER_BLOCK
 from .random import RNG_BLOCK
 
 __all__ = ["CACHE_BYTES", "CACHED_BYTES_PER_ROTOR_MODE", "run_bytes", "design_bytes", "available_bytes", "check_memory", "parse_size", "MemoryLimitError"]

@@ -16,8 +16,8 @@ import numpy as np
 from ..model.compensation import Compensation, Mode
 from ..model.rig import Rig
 from ..model.scenario import ModelOptions, Scenario
+from ..statistics.block_summary import BlockSummary, merge, merge_selected, select, summarise
 from .backends import Backend, LocalBackend, overlap
-from .block_summary import BlockSummary, merge, merge_selected, select, summarise
 from .draws import motion_errors, targets
 from .engines import numba_threads, resolve_threads, select_engine
 from .memory import CACHE_BYTES, CACHED_BYTES_PER_ROTOR_MODE
@@ -155,7 +155,7 @@ def summarise_blocks(task: BlockTask, first: int, last: int, threshold: float, k
 
 def select_blocks(task: BlockTask, first: int, last: int, windows: dict) -> dict:
     """Job of the second pass: simulate blocks ``[first, last)`` again and keep only the values in
-    ``windows`` (``{mode: {index: bins}}``, see :func:`~tolerance.simulation.block_summary.select`)."""
+    ``windows`` (``{mode: {index: bins}}``, see :func:`~tolerance.statistics.block_summary.select`)."""
     return select(simulate_blocks(task, first, last)[1], windows)
 
 

@@ -1,6 +1,6 @@
 """Random blocks: the definition of a seed's random numbers (methods §6).
 
-Randomness is organised in fixed-size random blocks of :data:`RNG_BLOCK` rotors.
+Randomness is organised in fixed-size random blocks of :data:`~tolerance.quantities.RNG_BLOCK` rotors.
 Block ``b`` draws its numbers from ``SeedSequence(seed, spawn_key=(b,))`` with PCG64,
 always in the same order: per rotor the six fixed-part pose normals x_F, y_F, z_F, α_F,
 β_F, γ_F (one per axis of :data:`~tolerance.quantities.FIXED_PART_AXES`), then one normal
@@ -13,14 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..quantities import FIXED_PART_AXES
+from ..quantities import FIXED_PART_AXES, RNG_BLOCK
 
 __all__ = ["RNG_BLOCK", "N_POSE_NORMALS", "BIT_GENERATOR", "SEEDING", "block_normals",
            "fill_normals", "fill_blocks", "draw_order"]
 
-#: Rotors per random block. Part of the definition of a seed's random numbers:
-#: changing it changes every result, so it is a constant, recorded in provenance.
-RNG_BLOCK = 4096
 #: The fixed-part pose normals drawn first for each rotor, one per axis.
 N_POSE_NORMALS = len(FIXED_PART_AXES)
 BIT_GENERATOR = "PCG64"

@@ -6,7 +6,7 @@ import numpy as np
 
 from ...errors import DataFileError
 from ...quantities import INDEXES, index_field
-from ..statistics import decline_pct, describe
+from ...statistics.indexes import decline_pct, describe
 from .bounds import decline_difference_interval, deviation_interval, fieller_ratio_interval
 from .criteria import NOT_SHOWN, criteria_verdicts, overall, verdict
 from .observations import observations

@@ -46,7 +46,7 @@ class Capability:
 
 def quantile_interval(x, p: float, confidence: float) -> tuple[float | None, float | None]:
     """Distribution-free interval of the ``p``-quantile of sample ``x`` (order statistics;
-    the interval of ``scipy.stats.quantile_test``, :func:`~tolerance.analysis.estimators.quantile_ranks`).
+    the interval of ``scipy.stats.quantile_test``, :func:`~tolerance.statistics.estimators.quantile_ranks`).
 
     An end is None when the sample is too small to bound the quantile on that side at
     this confidence (e.g. no upper bound of the 97.5th percentile at 95 % below 146

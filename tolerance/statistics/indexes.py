@@ -16,7 +16,7 @@ Conventions, stated once:
 
 :func:`describe` and :func:`mode_statistics` compute these from arrays in memory (the measured
 dockings of a validation, or any sample). A run computes them from its per-block summaries
-(:mod:`tolerance.analysis.streaming`, methods §7.8): the same objects, percentiles, counts, min
+(:mod:`tolerance.statistics.streaming`, methods §7.8): the same objects, percentiles, counts, min
 and max identical, moments within 1e-12 relative (tested against these functions).
 """
 

@@ -3,7 +3,7 @@
 A chunk of random blocks is summarised where it is simulated (in the worker), into a
 fixed schema per mode and index (max(Δ), σ(Δ)):
 
-* **moments**: per random block of :data:`~tolerance.simulation.random.RNG_BLOCK` rotors
+* **moments**: per random block of :data:`~tolerance.quantities.RNG_BLOCK` rotors
   the row ``(n, Σx, C1, C2, C3, C4)``, ``Ck = Σ(x − m)^k`` about the block's own mean
   ``m = Σx / n`` (its fixed shift). A row depends only on the block's rotors, never on the
   chunking; the run's power sums follow from the rows by the binomial expansion about the
@@ -30,8 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..quantities import INDEXES
-from .random import RNG_BLOCK
+from ..quantities import INDEXES, RNG_BLOCK
 
 __all__ = ["MANTISSA_BITS", "BIN_SHIFT", "SeriesSummary", "ModeSummary", "BlockSummary", "bin_of",
            "summarise", "merge", "power_sums", "log_moments", "select", "merge_selected", "SUMMARY_BYTES_PER_BLOCK"]

@@ -1,10 +1,10 @@
 """Statistics of a run from its merged block summaries and a second pass (methods §7.8).
 
-The statistics are those of :mod:`tolerance.analysis.statistics`, with the same objects
-(:class:`~tolerance.analysis.statistics.IndexStatistics`, ``ModeStatistics``):
+The statistics are those of :mod:`tolerance.statistics.indexes`, with the same objects
+(:class:`~tolerance.statistics.indexes.IndexStatistics`, ``ModeStatistics``):
 
 * **moments** from the power sums about the run's mean
-  (:func:`~tolerance.simulation.block_summary.power_sums`): within 1e-12 relative of
+  (:func:`~tolerance.statistics.block_summary.power_sums`): within 1e-12 relative of
   numpy's and scipy's on the same values (tested), not bit-identical;
 * **counts, min, max**: exact;
 * **percentiles** exact, numpy's linear interpolation (Eq. 47): each needed rank (the two
@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from ..quantities import HISTOGRAM_TOP, INDEXES, UPPER_KINDS
-from ..simulation.block_summary import (
+from .block_summary import (
     MANTISSA_BITS,
     BlockSummary,
     SeriesSummary,
@@ -34,7 +34,7 @@ from ..simulation.block_summary import (
 )
 from .capability import P_UPPER, capability_of, quantile_interval_ranks
 from .estimators import normal_quantile, t_quantile, wilson_interval
-from .statistics import IndexStatistics, ModeStatistics, with_declines
+from .indexes import IndexStatistics, ModeStatistics, with_declines
 
 __all__ = ["percentile_levels", "percentile_ranks", "interpolate", "series_ranks", "rank_windows",
            "order_statistic", "series_statistics", "summary_statistics", "series_distribution",
@@ -177,7 +177,7 @@ def summary_statistics(
     """Statistics of every mode from the run's merged ``summary``, the ``windows`` of
     :func:`rank_windows` and the values the second pass ``selected`` in them; declines against
     ``reference`` if it is present. The same objects as
-    :func:`~tolerance.analysis.statistics.mode_statistics`."""
+    :func:`~tolerance.statistics.indexes.mode_statistics`."""
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1); got {confidence}")
     if upper_limit not in UPPER_KINDS:
