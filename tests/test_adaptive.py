@@ -18,7 +18,6 @@ from tolerance.analysis.adaptive import (
     coverage_trials,
     numerical_tolerance,
     run_adaptive,
-    wilson_half_width,
 )
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
@@ -115,7 +114,6 @@ def test_block_statistics_against_direct_computation():
     z, ph = stats.norm.ppf(0.975), k / n
     hw = z / (1 + z * z / n) * math.sqrt(ph * (1 - ph) / n + z * z / (4 * n * n))
     assert state.half_width("a") == pytest.approx(hw, rel=1e-12)
-    assert wilson_half_width(k, n, 0.95) == pytest.approx(hw, rel=1e-12)
 
 
 def test_synthetic_run_stops_at_the_first_block_where_every_2s_is_within_delta():

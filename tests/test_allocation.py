@@ -31,12 +31,13 @@ from tolerance.allocation import (
     uniform_scaling,
     verify,
 )
-from tolerance.analysis.allocation.criteria import crn_rate_target, required_rate
+from tolerance.analysis.allocation.criteria import crn_rate_target
 from tolerance.analysis.allocation.linear import linear_constraint, solve_linear
 from tolerance.analysis.allocation.model import linearise
 from tolerance.analysis.allocation.problem import build_problem
 from tolerance.analysis.allocation.sampling import block_normals, crn_draws, verification_seed
 from tolerance.errors import ToleranceError
+from tolerance.statistics.estimators import required_rate
 from tolerance.summaries import Summary, Table
 
 SEED = 12345

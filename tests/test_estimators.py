@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import statsmodels
 from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
 
@@ -25,6 +26,22 @@ def test_quantiles_and_wilson_are_the_libraries(conf):
             # statsmodels' numbers, so within a tolerance: before 0.15 it gave the lower end at k = 0 as
             # -3.5e-18 (its formula's rounding) where the interval starts at 0
             assert wilson_interval(k, n, conf) == pytest.approx((float(lo), float(hi)), rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.skipif(tuple(int(v) for v in statsmodels.__version__.split(".")[:2]) < (0, 15),
+                    reason="statsmodels before 0.15 rounds the lower end at k = 0 below 0")
+def test_the_one_wilson_interval_is_statsmodels_bit_for_bit():
+    """The allocation's verification and the diff's paired rates called statsmodels before they
+    called this function: on many counts, sizes and levels it gives the same bits, so none of
+    their numbers moved."""
+    rng = np.random.default_rng(21)
+    confs = [0.5, 0.6827, 0.9, 0.95, 0.99, 0.997, 0.9973, 0.999, *rng.uniform(0.01, 0.999, 20)]
+    for conf in confs:
+        for n in (1, 2, 3, 7, 100, 4096, 20_000, 200_000, 10**6, *rng.integers(1, 10**7, 20)):
+            n = int(n)
+            for k in {0, 1, n - 1, n, *(int(v) for v in rng.integers(0, n + 1, 10))}:
+                lo, hi = proportion_confint(k, n, alpha=1 - conf, method="wilson")
+                assert wilson_interval(k, n, float(conf)) == (float(lo), float(hi)), (k, n, conf)
 
 
 def test_quantile_interval_ranks_are_scipys_order_statistics():

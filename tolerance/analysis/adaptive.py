@@ -36,7 +36,7 @@ from ..statistics.estimators import normal_quantile, wilson_interval
 from ..study.overrides import attribute_to_overrides
 from ..study.spec import Study
 
-__all__ = ["coverage_trials", "block_size", "numerical_tolerance", "interval_ends", "wilson_half_width",
+__all__ = ["coverage_trials", "block_size", "numerical_tolerance", "interval_ends",
            "AdaptivePlan", "plan_for", "BlockCheck", "AdaptiveRecord", "Stabilisation", "run_adaptive",
            "QUANTITIES", "MIN_BLOCK_TRIALS", "NUMERICAL", "QUALIFIED", "CAP"]
 
@@ -98,13 +98,6 @@ def interval_ends(x: np.ndarray, p: float, upper_limit: str) -> tuple[float, flo
     z = normal_quantile(0.5 + p / 2)
     m, s = float(np.mean(x)), float(np.std(x, ddof=1))
     return m - z * s, m + z * s
-
-
-def wilson_half_width(count: int, n: int, confidence: float) -> float:
-    """Half the width of the Wilson score interval of ``count`` successes in ``n`` (as the
-    qualified rate's interval, methods §7.3)."""
-    lo, hi = wilson_interval(count, n, confidence)
-    return float(hi - lo) / 2
 
 
 @dataclass(frozen=True)
@@ -273,8 +266,11 @@ class Stabilisation:
         return numerical_tolerance(self.pooled_std(mode, index), self.plan.significant_digits)
 
     def half_width(self, mode: str) -> float:
+        """Half the width of the Wilson interval of the mode's qualified rate over the blocks so far
+        (the qualified rate's interval, methods §7.3)."""
         n = len(self.values[(mode, INDEXES[0])]) * self.plan.block_rotors
-        return wilson_half_width(self.counts[mode], n, self.plan.coverage)
+        lo, hi = wilson_interval(self.counts[mode], n, self.plan.coverage)
+        return float(hi - lo) / 2
 
     def _check(self) -> BlockCheck:
         h = len(self.values[(self.modes[0], INDEXES[0])])

@@ -1,4 +1,4 @@
-"""The estimators a run needs, without importing scipy.stats or statsmodels (methods §7).
+"""The estimators of the project, without importing scipy.stats or statsmodels (methods §7).
 
 Importing ``scipy.stats`` takes about 0.45 s and ``statsmodels`` (with pandas) about
 0.25 s, most of a short run's wall time. The few functions a run uses are therefore
@@ -7,10 +7,14 @@ the library function it stands for (tests compare them on many inputs):
 
 * :func:`t_quantile`, :func:`normal_quantile` — ``scipy.stats.t.ppf`` / ``norm.ppf``
   (the same special functions they call);
-* :func:`wilson_interval` — ``statsmodels ... proportion_confint(method="wilson")``;
+* :func:`wilson_interval` — ``statsmodels ... proportion_confint(method="wilson")``: the one
+  Wilson score interval, of a run's qualified rate, an adaptive run's stopping rule, an
+  allocation's verification and a diff's paired rates;
 * :func:`quantile_ranks` — the order statistics of ``scipy.stats.quantile_test(...)
   .confidence_interval()``, the distribution-free interval of a quantile;
 * :func:`moment_shape` — ``scipy.stats.skew`` and ``kurtosis`` (``bias=True``).
+
+:func:`required_rate` inverts the Wilson lower end (the allocation's margin, methods §10.1).
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import math
 
 import numpy as np
 
-__all__ = ["t_quantile", "normal_quantile", "wilson_interval", "quantile_ranks", "moment_shape"]
+from ..errors import AllocationError
+
+__all__ = ["t_quantile", "normal_quantile", "wilson_interval", "required_rate", "quantile_ranks", "moment_shape"]
 
 
 def t_quantile(p: float, df: float) -> float:
@@ -49,6 +55,32 @@ def wilson_interval(count: int, n: int, confidence: float) -> tuple[float, float
     dist = crit * np.sqrt(q * (1.0 - q) / n + crit2 / (4.0 * n**2))
     dist /= denom
     return float(np.clip(center - dist, 0, 1)), float(np.clip(center + dist, 0, 1))
+
+
+def required_rate(rate: float, n: int, confidence: float) -> float:
+    """The smallest observed rate at ``n`` samples whose Wilson lower end (two-sided, at
+    ``confidence``) reaches ``rate``; :class:`~tolerance.errors.AllocationError` if none does.
+
+    The root is found on the lower end in its closed form ``(c − z·√(p(1−p)/n + z²/4n²))/d``,
+    ``z = Φ⁻¹(½ + confidence/2)``: the arithmetic of :func:`wilson_interval` (``c/d − …/d``,
+    ``z = −Φ⁻¹((1 − confidence)/2)``) rounds differently in the last bit for about a quarter of the
+    inputs, which would move the root by up to ~6e-15 relative and with it the allocations built
+    on it, so the margin keeps the form it was defined with.
+    """
+    from scipy.optimize import brentq
+    from scipy.stats import norm
+
+    z = float(norm.ppf(0.5 + confidence / 2))
+
+    def lower_end(p: float) -> float:
+        d = 1 + z * z / n
+        c = p + z * z / (2 * n)
+        return (c - z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
+
+    if lower_end(1.0) - rate < 0:
+        raise AllocationError(f"{n:,} samples cannot confirm a rate of {rate:g} at {confidence:g} confidence "
+                              f"(even with every sample inside); use more samples")
+    return float(brentq(lambda p: lower_end(p) - rate, rate, 1.0, xtol=1e-14))
 
 
 def _bracket(n: int, p: float) -> tuple[int, int]:

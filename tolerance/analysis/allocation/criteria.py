@@ -14,8 +14,8 @@ centred at the nominal output y0 that keeps the rate, ``normal_rate`` its invers
 ``worst_case_budget`` is the distance from y0 to the nearer limit.
 
 Margin (the CRN target). With a Wilson interval at the requirement's confidence,
-``required_rate(r, n)`` is the smallest observed rate at n samples whose interval's
-lower end reaches r. The CRN optimiser's target is
+``required_rate(r, n)`` (:func:`tolerance.statistics.estimators.required_rate`) is the smallest
+observed rate at n samples whose interval's lower end reaches r. The CRN optimiser's target is
 ``required_rate(required_rate(rate, n_verify), n_crn)``: the CRN rate whose Wilson lower
 bound at the CRN size reaches the rate the verification must observe to pass. For
 ``std_max`` the same two-step rule uses the delta-method interval of a standard
@@ -30,10 +30,11 @@ import math
 import numpy as np
 
 from ...errors import AllocationError
+from ...statistics.estimators import required_rate
 
 __all__ = ["inside_fraction", "exceedance_scale", "exceedance", "hd_weights", "smooth_quantile",
-           "sigma_limit", "normal_rate", "worst_case_budget", "wilson_interval", "required_rate",
-           "crn_rate_target", "std_relative_se", "crn_std_target"]
+           "sigma_limit", "normal_rate", "worst_case_budget", "crn_rate_target", "std_relative_se",
+           "crn_std_target"]
 
 
 def inside_fraction(Y: np.ndarray, req) -> np.ndarray:
@@ -131,34 +132,6 @@ def worst_case_budget(req, y0: np.ndarray) -> np.ndarray:
     du = np.full(y0.shape, np.inf) if req.upper is None else req.upper - y0
     dl = np.full(y0.shape, np.inf) if req.lower is None else y0 - req.lower
     return np.minimum(du, dl)
-
-
-def wilson_interval(count, n: int, confidence: float) -> tuple[float, float]:
-    """Two-sided Wilson score interval (statsmodels ``proportion_confint``)."""
-    from statsmodels.stats.proportion import proportion_confint
-
-    lo, hi = proportion_confint(count, n, alpha=1 - confidence, method="wilson")
-    return float(lo), float(hi)
-
-
-def _wilson_lower(p: float, n: int, z: float) -> float:
-    # closed form of the Wilson lower end for an observed fraction p (same as statsmodels)
-    d = 1 + z * z / n
-    c = p + z * z / (2 * n)
-    return (c - z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
-
-
-def required_rate(rate: float, n: int, confidence: float) -> float:
-    """The smallest observed rate at n samples whose Wilson lower bound reaches ``rate``."""
-    from scipy.optimize import brentq
-    from scipy.stats import norm
-
-    z = float(norm.ppf(0.5 + confidence / 2))
-    f = lambda p: _wilson_lower(p, n, z) - rate  # noqa: E731
-    if f(1.0) < 0:
-        raise AllocationError(f"{n:,} samples cannot confirm a rate of {rate:g} at {confidence:g} confidence "
-                              f"(even with every sample inside); use more samples")
-    return float(brentq(f, rate, 1.0, xtol=1e-14))
 
 
 def crn_rate_target(rate: float, n_crn: int, n_verify: int, confidence: float) -> float:

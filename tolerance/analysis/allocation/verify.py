@@ -34,7 +34,7 @@ import numpy as np
 from ...errors import AllocationArgumentError, AllocationError
 from ...limits import VERIFY_SAMPLES
 from ...simulation.backends import DaskBackend
-from .criteria import wilson_interval
+from ...statistics.estimators import wilson_interval
 from .model import call_model, check_output
 from .problem import build_problem
 from .sampling import block_normals, input_values, resolve_seed, unit_deviations

@@ -19,8 +19,9 @@ import math
 import numpy as np
 from scipy import stats
 
-__all__ = ["paired_mean_interval", "welch_interval", "wilson_interval", "paired_rate_interval",
-           "unpaired_rate_interval"]
+from ...statistics.estimators import wilson_interval
+
+__all__ = ["paired_mean_interval", "welch_interval", "paired_rate_interval", "unpaired_rate_interval"]
 
 
 def _check(confidence: float) -> float:
@@ -58,14 +59,6 @@ def welch_interval(a, b, confidence: float = 0.95) -> tuple[float, float, float]
     return est, est - half, est + half
 
 
-def wilson_interval(count: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson's score interval of a proportion ``count/n`` (statsmodels)."""
-    from statsmodels.stats.proportion import proportion_confint
-
-    lo, hi = proportion_confint(count, n, alpha=1 - _check(confidence), method="wilson")
-    return float(lo), float(hi)
-
-
 def paired_rate_interval(both: int, a_only: int, b_only: int, neither: int,
                          confidence: float = 0.95) -> tuple[float, float, float]:
     """Difference ``p_B − p_A`` of two paired proportions with Newcombe's hybrid score interval
@@ -81,6 +74,7 @@ def paired_rate_interval(both: int, a_only: int, b_only: int, neither: int,
         L = θ − √((p₁ − l₁)² − 2φ(p₁ − l₁)(u₂ − p₂) + (u₂ − p₂)²)
         U = θ + √((p₂ − l₂)² − 2φ(p₂ − l₂)(u₁ − p₁) + (u₁ − p₁)²)
     """
+    _check(confidence)
     counts = (both, a_only, b_only, neither)
     if any(int(c) != c or c < 0 for c in counts):
         raise ValueError(f"counts must be whole numbers ≥ 0; got {counts}")
