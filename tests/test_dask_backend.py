@@ -251,7 +251,7 @@ def test_blas_threads_are_set_and_put_back():
 
     import scipy.optimize  # noqa: F401 - loads SciPy's OpenBLAS
 
-    from tolerance.simulation.blas import blas_threads, blas_threads_set
+    from tolerance.analysis.allocation.blas import blas_threads, blas_threads_set
 
     n = blas_threads()
     if n is None:

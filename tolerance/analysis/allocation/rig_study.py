@@ -29,13 +29,13 @@ import numpy as np
 from ...errors import AllocationError, ArgumentError, InfeasibleRequirementError, StudyFileError
 from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES, shown
 from ...simulation.backends import chunks_here, open_backend
-from ...simulation.blas import blas_threads, blas_threads_set
 from ...simulation.engines import resolve_engine, resolve_threads
 from ...simulation.memory import check_memory, design_bytes
 from ...study.spec import Study
 from ...study.study_file import load_study
 from ..provenance import Clock, choose_seed, provenance
 from .allocate import allocate
+from .blas import blas_threads, blas_threads_set
 from .criteria import crn_rate_target
 from .montecarlo import crn_rate
 from .result import AllocationResult
@@ -276,7 +276,7 @@ def tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_
     """One trade-off point: the allocation of one mode at one target, verified in the process
     that runs it (top level, so that a worker process or a Dask worker can run it as a job; the
     same numbers in any process). ``threads`` is the compiled kernel's (1 in a worker), ``blas``
-    OpenBLAS's threads in the process that made the job (:mod:`~tolerance.simulation.blas`:
+    OpenBLAS's threads in the process that made the job (:mod:`~tolerance.analysis.allocation.blas`:
     SciPy's optimiser depends on it in its last bits)."""
     import scipy.optimize  # noqa: F401 - loads SciPy's OpenBLAS, so that blas_threads_set finds it
 
