@@ -8,8 +8,11 @@ methods are described in ``docs/methods.md``; conventions in ``docs/conventions.
 The package is laid out along the data flow::
 
     study/ (files → frozen objects) → model/ (numerics) → simulation/ (Monte Carlo)
-    → analysis/ (statistics, sensitivity, validation, allocation) → results/ (run
+    → analysis/ (accuracy, sensitivity, validation, allocation) → results/ (run
     folders) → report/ (layout) → cli
+
+with statistics/ (estimators, block summaries) below simulation/ and analysis/, which
+both use it, and the vocabulary (quantities, limits, errors) below everything.
 
 >>> import tolerance
 >>> result = tolerance.run_study("studies/zhou2022.toml", samples=20_000)  # doctest: +SKIP

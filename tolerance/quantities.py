@@ -1,4 +1,4 @@
-"""The project's vocabulary: the docking indexes, units, symbols, labels and bounds.
+"""The project's vocabulary: the docking indexes, units, symbols, labels, bounds and the random block.
 
 Defined here once and used by the numerics, the files and the reports
 (``docs/conventions.md``).

@@ -1,7 +1,8 @@
 """The docking model on a sensitivity design: each row docked as the Monte Carlo docks a rotor (methods §8.2).
 
 The rows go through the engine the Monte Carlo uses (:func:`~tolerance.simulation.engines.select_engine`:
-the compiled kernel where it applies, else NumPy) and through the run's backend
+the compiled kernel where it applies, else NumPy), by the adapter the allocation's docking model uses
+too (:mod:`tolerance.simulation.design_rows`), and through the run's backend
 (:mod:`tolerance.simulation.backends`: this process, local worker processes or a Dask
 cluster) as jobs of contiguous row ranges. A job receives its rows of the design and a
 :class:`RowTask` (the same object in every job, so a Dask backend sends it to each worker
