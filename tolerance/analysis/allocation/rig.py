@@ -175,21 +175,12 @@ def _cost(var: AllocationVariable, factor: float) -> Cost | None:
     return Cost.exponential(var.A, var.B / factor)
 
 
-def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
-    """The allocation inputs of a study's ``[allocation]`` table and where each goes in the rig.
-
-    Start tolerances: a static error ±|its value in the rig file| (× static_scale), a
-    drive its precision; identification inputs exist only where an entry selects them
-    (with its ``start``). Entries apply in order, a later one overriding an earlier one.
-    """
-    spec = study.allocation
-    where = where or (study.path or "<study>")
-    if spec is None:
-        raise StudyFileError(where, "allocation", "the study has no [allocation] table; see docs/allocation.md")
-    rig = study.rig
+def _candidates(rig, spec) -> list[tuple[_Slot, float | None, set[str], float, str]]:
+    """Every rig input an ``[allocation]`` table may tolerance, in column order: ``(slot, start
+    tolerance (internal units) or None, the names that select it, k, its name)``: the static
+    errors, the drive sources, and the identification errors of the kinds an entry selects."""
     chain = rig.chain
-    cands: list[tuple[_Slot, float | None, set[str], float, str]] = []  # slot, start (internal), names, k, name
-
+    cands = []
     for idx in chain.static_indices:
         link, slot_ = divmod(int(idx), 5)
         canonical = f"link{link + 1}.d{PARAMETERS[slot_]}"
@@ -214,7 +205,22 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
                 continue  # the compensator knows these errors exactly
             cands.append((_Slot("identification", int(idx), q, f"identification.{q}"), None,
                           {f"identification.{q}"}, 3.0, f"identification.{alias}"))
+    return cands
 
+
+def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
+    """The allocation inputs of a study's ``[allocation]`` table and where each goes in the rig.
+
+    Start tolerances: a static error ±|its value in the rig file| (× static_scale), a
+    drive its precision; identification inputs exist only where an entry selects them
+    (with its ``start``). Entries apply in order, a later one overriding an earlier one.
+    """
+    spec = study.allocation
+    where = where or (study.path or "<study>")
+    if spec is None:
+        raise StudyFileError(where, "allocation", "the study has no [allocation] table; see docs/allocation.md")
+    rig = study.rig
+    cands = _candidates(rig, spec)
     known_names = set().union(*(c[2] for c in cands)) | set(SELECTORS)
     for i, var in enumerate(spec.variables):
         if var.select not in known_names:
