@@ -1,4 +1,4 @@
-"""The project's vocabulary: the docking indexes, units, symbols, labels and bounds.
+"""The project's vocabulary: the docking indexes, units, symbols, labels, bounds and the random block.
 
 Defined here once and used by the numerics, the files and the reports
 (``docs/conventions.md``).
@@ -30,10 +30,11 @@ __all__ = [
     "parameter_kind",
     "joint_kind",
     "MAX_SEED",
+    "RNG_BLOCK",
     "check_seed",
     "OUTPUTS",
     "output_label",
-    "LINEAR_OUTPUTS",
+    "POSE_OUTPUTS",
     "FIXED_PART_AXES",
     "UPPER_KINDS",
     "upper_label",
@@ -85,6 +86,11 @@ def joint_kind(joint_unit: str) -> str:
 
 #: Seeds are stored in TOML, whose integers are signed 64-bit.
 MAX_SEED = 2**63 - 1
+#: Rotors per random block: a seed's random numbers are drawn block by block
+#: (:mod:`tolerance.simulation.random`) and a run's values are summarised block by block
+#: (:mod:`tolerance.statistics.block_summary`). Part of the definition of a seed's random
+#: numbers: changing it changes every result, so it is a constant, recorded in provenance.
+RNG_BLOCK = 4096
 
 
 def check_seed(seed: int) -> int:
@@ -105,10 +111,14 @@ OUTPUTS = {
     "tilt_y": ("tilt about y", "rad", "µrad", 1e6),
 }
 
-#: Outputs that are smooth in the errors; a linear (RSS) contribution applies to them.
-LINEAR_OUTPUTS = ("axial", "tilt_x", "tilt_y")
+#: The outputs that are pose-error components, in the order the engines' ``pose=True`` returns
+#: them (``[dz, tilt about x, tilt about y]``); the other outputs need only the gaps. They are smooth
+#: in the errors, so a linear (RSS) contribution applies to them (max(Δ), σ(Δ) and the pass
+#: indicator have a kink at zero error).
+POSE_OUTPUTS = ("axial", "tilt_x", "tilt_y")
 
-#: The six fixed-part pose offsets, in draw order.
+#: The six axes of the fixed part's pose offset, in draw order: they name the fixed-part inputs
+#: (``fixed_part.x`` …) and a rotor's pose normals (``x_F`` …, :func:`~tolerance.simulation.random.draw_order`).
 FIXED_PART_AXES = ("x", "y", "z", "alpha", "beta", "gamma")
 
 

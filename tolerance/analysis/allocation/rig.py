@@ -28,9 +28,7 @@ from ...limits import MODES
 from ...model.compensation import parse_mode
 from ...model.kinematics import PARAMETERS
 from ...quantities import FIXED_PART_AXES, UNITS, parameter_kind, unit_kind
-from ...simulation.draws import targets
-from ...simulation.engines import select_engine
-from ...simulation.numpy_engine import simulate_dockings
+from ...simulation.design_rows import DesignColumns, DesignDocking, dock_design_rows
 from ...study.spec import AllocationVariable, Study
 from ..sensitivity.inputs import parse_parameter
 from .costs import Cost
@@ -81,38 +79,24 @@ class RigModel:
             out[lo:lo + _ROWS] = self._dock(X[lo:lo + _ROWS])
         return out
 
+    def docking(self) -> DesignDocking:
+        """The docking model of the rows, with where each column of ``X`` goes (:attr:`slots`)."""
+        def cols(kind):
+            return tuple((j, s.index) for j, s in enumerate(self.slots) if s.kind == kind)
+
+        columns = DesignColumns(static=cols("static"), known="inputs", base="nominal",
+                                identification=cols("identification"), sources=cols("drive"),
+                                fixed_part=cols("fixed_part"))
+        st = self.study
+        return DesignDocking(st.rig, st.scenario, self.modes, st.compensation, st.options, columns)
+
     def _dock(self, X: np.ndarray, *, pose: bool = False) -> np.ndarray:
         """max(Δ) ``(n, m)``; with ``pose`` the gap-relevant pose errors ``(n, m, 3)``
         (``[dz, tilt_x, tilt_y]``, NumPy engine)."""
-        st = self.study
-        rig, chain, sc = st.rig, st.rig.chain, st.scenario
-        n = X.shape[0]
-        static = np.zeros((n, chain.n_params))
-        known_dev = np.zeros((n, chain.n_params))
-        sources = np.zeros((n, len(rig.drives.sources)))
-        z_pose = np.zeros((n, 6))
-        pose_sigma = np.array([sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll])
-        for j, s in enumerate(self.slots):
-            if s.kind == "static":
-                static[:, s.index] = X[:, j]
-            elif s.kind == "identification":
-                known_dev[:, s.index] = X[:, j]
-            elif s.kind == "drive":
-                sources[:, s.index] = X[:, j]
-            else:
-                z_pose[:, s.index] = X[:, j] / pose_sigma[s.index]
-        dq = sources @ rig.drives.G.T
-        known = st.compensation.known_static(rig, static + known_dev)
-        tT = targets(rig, sc, z_pose)
         if pose:
-            res = simulate_dockings(rig, sc, self.modes, st.compensation, st.options, tT, dq, static=static,
-                                    known=known, pose=True)
+            res = dock_design_rows(self.docking(), X, engine="numpy", pose=True)
             return np.stack([res[m.name][3] for m in self.modes], axis=1)
-        fn, name = select_engine(st.options, self.engine, rig)
-        kw = {"static": static, "known": known}
-        if name == "numba":
-            kw["parallel"] = self.threads != 1
-        res = fn(rig, sc, self.modes, st.compensation, st.options, tT, dq, **kw)
+        res = dock_design_rows(self.docking(), X, engine=self.engine, threads=self.threads)
         return np.column_stack([res[m.name][0] for m in self.modes])
 
     def pose_errors(self, X) -> np.ndarray:
@@ -191,21 +175,12 @@ def _cost(var: AllocationVariable, factor: float) -> Cost | None:
     return Cost.exponential(var.A, var.B / factor)
 
 
-def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
-    """The allocation inputs of a study's ``[allocation]`` table and where each goes in the rig.
-
-    Start tolerances: a static error ±|its value in the rig file| (× static_scale), a
-    drive its precision; identification inputs exist only where an entry selects them
-    (with its ``start``). Entries apply in order, a later one overriding an earlier one.
-    """
-    spec = study.allocation
-    where = where or (study.path or "<study>")
-    if spec is None:
-        raise StudyFileError(where, "allocation", "the study has no [allocation] table; see docs/allocation.md")
-    rig = study.rig
+def _candidates(rig, spec) -> list[tuple[_Slot, float | None, set[str], float, str]]:
+    """Every rig input an ``[allocation]`` table may tolerance, in column order: ``(slot, start
+    tolerance (internal units) or None, the names that select it, k, its name)``: the static
+    errors, the drive sources, and the identification errors of the kinds an entry selects."""
     chain = rig.chain
-    cands: list[tuple[_Slot, float | None, set[str], float, str]] = []  # slot, start (internal), names, k, name
-
+    cands = []
     for idx in chain.static_indices:
         link, slot_ = divmod(int(idx), 5)
         canonical = f"link{link + 1}.d{PARAMETERS[slot_]}"
@@ -230,7 +205,22 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
                 continue  # the compensator knows these errors exactly
             cands.append((_Slot("identification", int(idx), q, f"identification.{q}"), None,
                           {f"identification.{q}"}, 3.0, f"identification.{alias}"))
+    return cands
 
+
+def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
+    """The allocation inputs of a study's ``[allocation]`` table and where each goes in the rig.
+
+    Start tolerances: a static error ±|its value in the rig file| (× static_scale), a
+    drive its precision; identification inputs exist only where an entry selects them
+    (with its ``start``). Entries apply in order, a later one overriding an earlier one.
+    """
+    spec = study.allocation
+    where = where or (study.path or "<study>")
+    if spec is None:
+        raise StudyFileError(where, "allocation", "the study has no [allocation] table; see docs/allocation.md")
+    rig = study.rig
+    cands = _candidates(rig, spec)
     known_names = set().union(*(c[2] for c in cands)) | set(SELECTORS)
     for i, var in enumerate(spec.variables):
         if var.select not in known_names:
@@ -293,9 +283,7 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
             field = "allocation.variables" if last is None else f"allocation.variables[{last}]"
             raise StudyFileError(where, field, f"{exc} (internal units: mm, rad)") from None
         slots.append(slot)
-    sc = study.scenario
-    sig = [sc.sigma_position] * 3 + [sc.sigma_tilt] * 2 + [sc.sigma_roll]
-    for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, sig, strict=True)):
+    for j, (axis, s) in enumerate(zip(FIXED_PART_AXES, study.scenario.pose_sigma, strict=True)):
         if s > 0:
             inputs.append(Input(name=f"fixed_part.{axis}", nominal=0.0, tolerance=3.0 * s, k=3.0, fixed=True))
             slots.append(_Slot("fixed_part", j, "length" if j < 3 else "angle", f"fixed_part.{axis}"))
