@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import ToleranceError
 from ..quantities import INDEXES, index_field
+from ..results.inputs_record import simulated_inputs
 from ..simulation.backends import DASK_MIN_CHUNK, chunks_here, open_backend
 from ..simulation.engines import engine_loader, resolve_engine
 from ..simulation.memory import check_memory, run_bytes
@@ -24,7 +25,6 @@ from ..study.spec import Study
 from ..study.study_file import load_study, study_from_dict
 from .adaptive import AdaptiveRecord, BlockCheck, plan_for, run_adaptive
 from .provenance import Clock, provenance
-from .simulated_inputs import simulated_inputs
 
 __all__ = ["run_study", "StudyResult"]
 

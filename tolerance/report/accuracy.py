@@ -12,9 +12,9 @@ import datetime as _dt
 import math
 
 from .. import __version__
-from ..analysis.simulated_inputs import simulated_inputs
 from ..errors import ReportError
 from ..quantities import ARCSEC, upper_label
+from ..results.inputs_record import simulated_inputs
 from ..results.names import DISTRIBUTIONS, RESULTS, STUDY
 from ..results.run_folder import RunFolder
 from ..summaries.accuracy import (
