@@ -2,8 +2,9 @@
 
 Every size that sets how much work, memory or report layout a command takes has one rule
 here: K of a mode ``II-K``, the rotors of a run, the CRN and verification dockings of an
-allocation, the targets of a trade-off, the modes of a list, the length of the free text a
-report prints and the size of a TOML file. The study and rig schemas (:mod:`tolerance.study`),
+allocation, the targets of a trade-off, the modes of a list, the worker processes, kernel
+threads and rotors per chunk a run may ask for, the length of the free text a report prints
+and the size of a TOML file. The study and rig schemas (:mod:`tolerance.study`),
 the command line's argument types (:mod:`tolerance.cli`) and the Python functions
 (:func:`~tolerance.model.compensation.parse_mode`, ``run_study``, ``allocate``, ``tradeoff``,
 ``verify``, ``run_allocation``) all check them with the rules below, so that a value out of
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 from .errors import ArgumentError
 
 __all__ = ["Count", "Items", "Text", "ITERATIONS", "MODE_RULE", "RUN_SAMPLES", "CRN_SAMPLES", "VERIFY_SAMPLES",
-           "TARGETS", "MODES", "NAME", "TITLE", "DESCRIPTION", "NOTE", "PATH", "TOML_BYTES", "number", "shown"]
+           "TARGETS", "MODES", "WORKERS", "THREADS", "CHUNK_SIZE", "NAME", "TITLE", "DESCRIPTION", "NOTE", "PATH", "TOML_BYTES", "number", "shown"]
 
 
 def number(n: int) -> str:
@@ -179,6 +180,19 @@ VERIFY_SAMPLES = Count(1000, 10**8, "fewer confirm no rate above 0.996; 10⁸ re
 #: tradeoff(targets=)): each is one allocation (about 10 s on the paper rig) per trade-off mode,
 #: and 20 points draw the cost curve at 0.5 % spacing from 0.90 to 0.995.
 TARGETS = Items(20, "target", "each is one allocation per trade-off mode")
+
+# --------------------------------------------------------------------------- where a run executes
+#
+# How a run executes (:class:`~tolerance.simulation.execution.ExecutionOptions`, --workers,
+# --threads, --chunk-size): none of them changes a number; the limits keep a mistyped value from
+# starting thousands of processes or threads, or one chunk from taking the machine's memory.
+
+#: Worker processes of this machine (workers=, --workers, the N of --cluster local:N).
+WORKERS = Count(1, 256, "processes")
+#: Compiled-kernel threads of one process (threads=, --threads).
+THREADS = Count(1, 1024, "threads")
+#: Rotors per chunk (output.chunk_size, chunk_size=, --chunk-size): a chunk's arrays are in memory at once.
+CHUNK_SIZE = Count(1, 10**7, "the study files' limit of output.chunk_size")
 
 # --------------------------------------------------------------------------- free text and files
 #

@@ -7,8 +7,7 @@ does so in block order and gets the same numbers on every backend. A backend is 
 context manager: leaving it cancels what is still running and closes what it opened.
 
 * :class:`LocalBackend` — ``workers = 1``: in this process; ``workers > 1``: a
-  ``ProcessPoolExecutor`` (the behaviour of the runs before backends existed), of the
-  default start method or of ``mp_context`` (``"spawn"`` for a caller that has run
+  ``ProcessPoolExecutor``, of the default start method or of ``mp_context`` (``"spawn"`` for a caller that has run
   numba's threaded kernel before: a fork after GNU OpenMP has started its threads is not
   safe). Opened as a context manager (``with``, as :func:`open_backend`'s callers do), it
   keeps its pool from the first job list that needs one to :meth:`~Backend.close`, so
@@ -46,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ClusterArgumentError, ClusterError
+from ..limits import WORKERS
 from . import cancel, lifeline
 from .engines import resolve_threads
 
@@ -59,8 +59,8 @@ CONNECT_TIMEOUT = 5.0
 DASK_MIN_CHUNK = 16 * 4096
 #: The forms a ``--cluster`` value may take, as the error messages name them.
 CLUSTER_FORMS = "local, local:N, tcp://HOST:PORT, tls://HOST:PORT or the path of a scheduler file (JSON)"
-#: Most workers of ``local:N``.
-MAX_LOCAL_WORKERS = 256
+#: Most workers of ``local:N``: worker processes of this machine (:data:`tolerance.limits.WORKERS`).
+MAX_LOCAL_WORKERS = WORKERS.hi
 
 
 class Backend:

@@ -151,7 +151,7 @@ class _Compensation(Strict):
 
 class _Output(Strict):
     samples_format: Literal["parquet", "csv", "none"] = "parquet"
-    chunk_size: _b(ge=1, le=10**7, integer=True) = 4 * RNG_BLOCK
+    chunk_size: _b(ge=limits.CHUNK_SIZE.lo, le=limits.CHUNK_SIZE.hi, integer=True) = 4 * RNG_BLOCK
 
 
 class _Report(Strict):
