@@ -56,6 +56,7 @@ from tolerance.analysis.provenance import package_versions  # noqa: E402
 from tolerance.model.compensation import nc_instruction, parse_mode  # noqa: E402
 from tolerance.simulation import backends  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
+from tolerance.simulation.execution import ExecutionOptions  # noqa: E402
 from tolerance.simulation.monte_carlo import monte_carlo  # noqa: E402
 from tolerance.simulation.numpy_engine import simulate_dockings  # noqa: E402
 from tolerance.simulation.random import N_POSE_NORMALS, RNG_BLOCK, block_normals  # noqa: E402
@@ -261,13 +262,13 @@ def memory_child(study_path, samples, chunk_size, engine):
 
     study = load_study(study_path)
     args = (study.rig, study.scenario, study.modes, study.compensation, study.options)
-    warm = monte_carlo(*args, samples=2 * RNG_BLOCK, seed=study.seed, chunk_size=chunk_size, engine=engine)
+    warm = monte_carlo(*args, samples=2 * RNG_BLOCK, seed=study.seed, execution=ExecutionOptions(chunk_size=chunk_size, engine=engine))
     mode_statistics(warm, threshold=study.threshold, reference="none")  # warm-up: imports, numba cache
     rss_before, hwm_startup = _proc_status_mb()
     _reset_peak_rss()
     tracemalloc.start()
     t0 = time.perf_counter()
-    out = monte_carlo(*args, samples=samples, seed=study.seed, chunk_size=chunk_size, engine=engine)
+    out = monte_carlo(*args, samples=samples, seed=study.seed, execution=ExecutionOptions(chunk_size=chunk_size, engine=engine))
     t_sim = time.perf_counter() - t0
     _, traced_sim = tracemalloc.get_traced_memory()
     rss_sim, hwm_sim = _proc_status_mb()
@@ -380,7 +381,7 @@ def run(args):
             best, med, _ = timed(lambda f=fn, m=modes: [f(rig, sc, m, comp, opt, a, b) for a, b in inputs], K)
             R["kernel_us"][name][key] = {"best": us(best, N), "median": us(med, N)}
             best, med, res = timed(lambda e=name, m=modes: monte_carlo(
-                rig, sc, m, comp, opt, samples=N, seed=study.seed, chunk_size=chunk, engine=e), K)
+                rig, sc, m, comp, opt, samples=N, seed=study.seed, execution=ExecutionOptions(chunk_size=chunk, engine=e)), K)
             R["monte_carlo_us"][name][key] = {"best": us(best, N), "median": us(med, N)}
             if key == "five":
                 mc_out[name] = res
@@ -406,7 +407,7 @@ def run(args):
     R["monte_carlo_us"]["numba_threads1"] = {}
     for key, modes in mode_sets.items():
         best, med, _ = timed(lambda m=modes: monte_carlo(
-            rig, sc, m, comp, opt, samples=N, seed=study.seed, chunk_size=chunk, engine="numba", threads=1), K)
+            rig, sc, m, comp, opt, samples=N, seed=study.seed, execution=ExecutionOptions(chunk_size=chunk, engine="numba", threads=1)), K)
         R["monte_carlo_us"]["numba_threads1"][key] = {"best": us(best, N), "median": us(med, N)}
     R["numpy_vs_numba_mm"] = max(
         float(np.max(np.abs(mc_out["numpy"][m][k] - mc_out["numba"][m][k])))
@@ -414,7 +415,7 @@ def run(args):
     inputs = mc_out = None  # free the chunk inputs before the later stages
 
     # -- (d) the paper study through run_study ---------------------------------------
-    run_study(study, samples=2 * RNG_BLOCK, engine="numba")  # first-call imports (statsmodels)
+    run_study(study, samples=2 * RNG_BLOCK, execution=ExecutionOptions(engine="numba"))  # first-call imports (statsmodels)
     R["run_study_s"] = {}
     for label, kw, reps in (("numba", dict(engine="numba"), K),
                             ("numba, threads=1", dict(engine="numba", threads=1), K),
@@ -423,7 +424,7 @@ def run(args):
         walls, sims = [], []
         for _ in range(reps):
             t0 = time.perf_counter()
-            res = run_study(study, samples=N, **kw)
+            res = run_study(study, samples=N, execution=ExecutionOptions(**kw))
             walls.append(time.perf_counter() - t0)
             sims.append(res.provenance["simulation_time_s"])
         R["run_study_s"][label] = {"best": min(walls), "median": st.median(walls),
@@ -436,7 +437,7 @@ def run(args):
             for label in walls:
                 backends.OVERLAP = default_overlap if label == "overlapped" else 1
                 t0 = time.perf_counter()
-                run_study(study, samples=N, engine="numba")
+                run_study(study, samples=N, execution=ExecutionOptions(engine="numba"))
                 walls[label].append(time.perf_counter() - t0)
     finally:
         backends.OVERLAP = default_overlap
@@ -447,7 +448,7 @@ def run(args):
     if args.profile:
         pr = cProfile.Profile()
         pr.enable()
-        run_study(study, samples=N, engine="numba")
+        run_study(study, samples=N, execution=ExecutionOptions(engine="numba"))
         pr.disable()
         buf = io.StringIO()
         pstats.Stats(pr, stream=buf).sort_stats("tottime").print_stats(args.profile_top)

@@ -40,6 +40,7 @@ from tolerance.analysis.sensitivity.design import sample, setup
 from tolerance.analysis.sensitivity.evaluate import evaluate
 from tolerance.analysis.sensitivity.run import run_sensitivity
 from tolerance.simulation.backends import LocalBackend, open_backend
+from tolerance.simulation.execution import ExecutionOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "zhou2022-sensitivity.toml"
@@ -131,7 +132,7 @@ def main() -> None:
             entry["full"] = {}
             for engine in ("numpy", "numba"):
                 t = time.perf_counter()
-                res = run_sensitivity(su, workers=args.workers, engine=engine)
+                res = run_sensitivity(su, execution=ExecutionOptions(workers=args.workers, engine=engine))
                 entry["full"][engine] = {**res.timing, "wall_s": round(time.perf_counter() - t, 3)}
                 tm = res.timing
                 print(f"{'':>6} full run, {engine}: sampling {tm['sampling']:.2f} s, model {tm['model']:.2f} s, "

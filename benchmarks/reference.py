@@ -46,6 +46,7 @@ import numpy as np
 
 from tolerance.model.compensation import parse_mode
 from tolerance.simulation.draws import motion_errors, targets
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.random import N_POSE_NORMALS, RNG_BLOCK, block_normals
 
 __all__ = ["ReferenceModel", "reference_inputs", "reference_dockings", "package_dockings", "compare_with_engines"]
@@ -367,7 +368,7 @@ def compare_with_engines(study, n_rotors=300, modes=None):
         out["numba (same inputs)"] = max_abs_difference(
             ref, simulate_dockings_numba(rig, sc, modes, comp, opt, tT, dq))
     for engine in ("numpy", "numba"):
-        mc = monte_carlo(rig, sc, modes, comp, opt, samples=n_rotors, seed=study.seed, engine=engine)
+        mc = monte_carlo(rig, sc, modes, comp, opt, samples=n_rotors, seed=study.seed, execution=ExecutionOptions(engine=engine))
         mc = {k: (v["max_gap"], v["std_gap"], v["in_limits"]) for k, v in mc.items()}
         out[f"{engine} (monte_carlo)"] = max_abs_difference(ref, mc)
     return out

@@ -25,6 +25,7 @@ from tolerance.errors import StudyFileError
 from tolerance.report.accuracy import build_context
 from tolerance.results.distributions import distributions_bytes
 from tolerance.results.run_folder import load_run
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.random import RNG_BLOCK
 from tolerance.study.schema import read_toml
 from tolerance.study.study_file import load_study
@@ -198,7 +199,7 @@ def _study(tmp_path, samples="auto", **adaptive):
 
 def test_adaptive_result_is_bit_identical_to_a_fixed_run_of_h_m_rotors(tmp_path):
     study = load_study(_study(tmp_path, significant_digits=1))
-    auto = run_study(study, chunk_size=5000, keep_samples=True)
+    auto = run_study(study, keep_samples=True, execution=ExecutionOptions(chunk_size=5000))
     rec = auto.adaptive
     assert not rec.capped and rec.blocks >= 2 and rec.block_rotors == 3 * RNG_BLOCK
     assert auto.n_samples == rec.samples == rec.blocks * rec.block_rotors
@@ -226,7 +227,7 @@ def test_adaptive_run_on_two_workers_is_bit_identical_and_records_the_lookahead(
     record as one process; the surplus block is recorded, not used."""
     study = load_study(_study(tmp_path, significant_digits=1))
     one = run_study(study, keep_samples=True)
-    two = run_study(study, keep_samples=True, workers=2)
+    two = run_study(study, keep_samples=True, execution=ExecutionOptions(workers=2))
     assert one.to_dict()["adaptive"] == two.to_dict()["adaptive"]
     assert json.dumps(one.to_dict()["modes"]) == json.dumps(two.to_dict()["modes"])
     for mode, v in one.per_rotor.items():

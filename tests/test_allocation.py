@@ -20,6 +20,7 @@ from statsmodels.stats.proportion import proportion_confint
 from tolerance.allocation import (
     AllocationError,
     AllocationResult,
+    AllocationSettings,
     Cost,
     InfeasibleRequirementError,
     Input,
@@ -37,6 +38,7 @@ from tolerance.analysis.allocation.model import linearise
 from tolerance.analysis.allocation.problem import build_problem
 from tolerance.analysis.allocation.sampling import block_normals, crn_draws, verification_seed
 from tolerance.errors import ToleranceError
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.summary import Summary, Table
 
 SEED = 12345
@@ -402,7 +404,7 @@ def test_fixed_inputs_keep_their_tolerance_and_reduce_the_budget():
     np.testing.assert_allclose(t[:3], math.sqrt(rest / np.sum((A[:3] * shape / KAPPA[:3]) ** 2)) * shape, rtol=1e-9)  # sensitivities by central differences: rounding ~1e-11
     # fixed= by name gives the same
     by_name = allocate(stack, [dataclasses.replace(inputs[3], fixed=False) if i.name == "x3" else i for i in inputs],
-                       Requirement(std_max=0.05), "rss", verify=False, fixed=["x3"])
+                       Requirement(std_max=0.05), "rss", verify=False, settings=AllocationSettings(fixed=["x3"]))
     assert by_name.tolerances == res.tolerances
 
 
@@ -418,8 +420,7 @@ def test_infeasible_requirement_is_reported_with_the_best_reachable_value():
     floor = [dataclasses.replace(i, bounds=(0.1, 1.0), tolerance=0.2) for i in inputs]
     with pytest.raises(InfeasibleRequirementError, match=r"lower bound.*worst-case deviation is 0\.65"):
         allocate(stack, floor, Requirement(lower=3.7, upper=4.3), "worst_case", verify=False)
-    res = allocate(stack, floor, Requirement(lower=3.7, upper=4.3), "worst_case", verify=False,
-                   on_infeasible="return")
+    res = allocate(stack, floor, Requirement(lower=3.7, upper=4.3), "worst_case", verify=False, settings=AllocationSettings(on_infeasible="return"))
     assert not res.feasible and res.best_reachable == pytest.approx(0.65)
     assert tol(res) == pytest.approx([0.1] * 4) and "INFEASIBLE" in str(res.summary())
     # Monte Carlo: at the lower bounds the CRN rate of P(3.9 ≤ Y ≤ 4.1) is far below 0.99
@@ -510,12 +511,12 @@ def test_verification_on_worker_processes_is_bit_identical():
 
     kw = dict(samples=10_000, verify_samples=2 * VERIFY_CHUNK + 1000, seed=SEED)  # three blocks, the last one short
     one = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", **kw)
-    two = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", workers=2, **kw)
+    two = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", **kw, execution=ExecutionOptions(workers=2))
     assert two.values == one.values and two.verified == one.verified and two.verified.samples == kw["verify_samples"]
     a = tradeoff(stack, stack_inputs([Cost.reciprocal(b) for b in B]), Requirement(std_max=0.1), targets=[0.2, 0.1],
                  method="rss", verify_samples=kw["verify_samples"], seed=SEED)
     b = tradeoff(stack, stack_inputs([Cost.reciprocal(b) for b in B]), Requirement(std_max=0.1), targets=[0.2, 0.1],
-                 method="rss", verify_samples=kw["verify_samples"], seed=SEED, workers=2)
+                 method="rss", verify_samples=kw["verify_samples"], seed=SEED, execution=ExecutionOptions(workers=2))
     assert [r.verified for r in a] == [r.verified for r in b]
 
 
@@ -533,15 +534,15 @@ def test_where_it_runs_is_checked_before_any_work(monkeypatch):
 
     monkeypatch.setattr(backends, "CONNECT_TIMEOUT", 1.0)
     with pytest.raises(ClusterError, match="no Dask scheduler answered") as e:
-        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", cluster="tcp://127.0.0.1:1")
+        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", execution=ExecutionOptions(cluster="tcp://127.0.0.1:1"))
     assert "\n" not in str(e.value)
     with pytest.raises(AllocationError, match="cannot be sent to the 2 workers") as e:
-        allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", workers=2)
+        allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", execution=ExecutionOptions(workers=2))
     assert "\n" not in str(e.value)
     with backends.LocalBackend(2) as b, pytest.raises(ClusterError, match="not both"):
-        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", backend=b, workers=2)
+        allocate(counted, CLUTCH_INPUTS, CLUTCH_REQ, "rss", execution=ExecutionOptions(backend=b, workers=2))
     assert calls == []
-    allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", workers=2, verify=False)  # nothing travels
+    allocate(lambda X: clutch(X), CLUTCH_INPUTS, CLUTCH_REQ, "rss", verify=False, execution=ExecutionOptions(workers=2))  # nothing travels
 
 
 def test_a_dask_backend_takes_what_cloudpickle_takes():
@@ -659,11 +660,11 @@ def test_the_margin():
     lo, _ = proportion_confint(target * 50_000, 50_000, alpha=0.05, method="wilson")
     assert lo == pytest.approx(r_v, abs=1e-9)
     # explicit margin
-    res = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", seed=SEED, samples=20_000, margin=0.002,
-                   verify=False)
+    res = allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", seed=SEED, samples=20_000,
+                   verify=False, settings=AllocationSettings(margin=0.002))
     assert res.target == pytest.approx(0.992) and res.margin.startswith("explicit")
     with pytest.raises(AllocationError, match="margin"):
-        allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", samples=20_000, margin=-1, verify=False)
+        allocate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, "monte_carlo", samples=20_000, verify=False, settings=AllocationSettings(margin=-1))
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -687,7 +688,7 @@ BAD = [
     ("cost not a cost", lambda: Input("a", 0.0, 0.1, cost=3.0), r"input 'a': a cost must be"),
     ("duplicate names", lambda: allocate(stack, _ok_inputs()[:3] + [dataclasses.replace(_ok_inputs()[3], name="x0")],
                                          Requirement(std_max=0.05)), r"duplicate input name 'x0'"),
-    ("unknown fixed name", lambda: allocate(stack, _ok_inputs(), Requirement(std_max=0.05), fixed=["nope"]),
+    ("unknown fixed name", lambda: allocate(stack, _ok_inputs(), Requirement(std_max=0.05), settings=AllocationSettings(fixed=["nope"])),
      r"unknown input name 'nope'"),
     ("unknown tolerance name", lambda: crn_rate(clutch, CLUTCH_INPUTS, CLUTCH_REQ, {"hubb": 0.1}),
      r"unknown input name 'hubb'"),

@@ -31,6 +31,7 @@ from tolerance.simulation.backends import (  # noqa: E402
     parse_cluster,
     restore_environ,
 )
+from tolerance.simulation.execution import ExecutionOptions  # noqa: E402
 from tolerance.simulation.monte_carlo import monte_carlo, simulate_blocks, summarise_blocks  # noqa: E402
 from tolerance.simulation.random import RNG_BLOCK  # noqa: E402
 
@@ -73,9 +74,9 @@ def own_client(client):
     restore_environ(environ)
 
 
-def _mc(study, samples=SAMPLES, **kw):
+def _mc(study, samples=SAMPLES, blocks=None, **execution):
     return monte_carlo(study.rig, study.scenario, study.modes, study.compensation, study.options,
-                       samples=samples, seed=SEED, **kw)
+                       samples=samples, seed=SEED, execution=ExecutionOptions(**execution), blocks=blocks)
 
 
 @pytest.fixture(scope="module")
@@ -280,12 +281,12 @@ def test_blas_threads_are_set_and_put_back():
 def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
     """The same statistics and per-rotor numbers as the local run, on a cluster reached through a
     scheduler file and on a fresh local:1 cluster; the backend is recorded."""
-    local = run_study(STUDY, samples=SAMPLES, seed=SEED, chunk_size=2 * RNG_BLOCK)
+    local = run_study(STUDY, samples=SAMPLES, seed=SEED, execution=ExecutionOptions(chunk_size=2 * RNG_BLOCK))
     f = tmp_path / "scheduler.json"
     f.write_text(json.dumps({"address": client.scheduler.address}))
     environ = dict(os.environ)
     for cluster in (str(f), "local:1"):
-        res = run_study(STUDY, samples=SAMPLES, seed=SEED, cluster=cluster)
+        res = run_study(STUDY, samples=SAMPLES, seed=SEED, execution=ExecutionOptions(cluster=cluster))
         assert dict(os.environ) == environ  # a started cluster's nannies leave no OMP_NUM_THREADS=1 … behind
         _same(local.per_rotor, res.per_rotor)
         assert res.to_dict()["modes"] == local.to_dict()["modes"]
@@ -302,9 +303,9 @@ def test_run_study_on_scheduler_file_and_local_n(client, tmp_path):
 def test_conflicting_options_are_one_line(client):
     # from Python, the errors name the arguments as the caller wrote them
     with pytest.raises(ClusterError, match="^workers=2: cannot be combined with a cluster"):
-        run_study(STUDY, samples=RNG_BLOCK, seed=1, workers=2, cluster=client.scheduler.address)
+        run_study(STUDY, samples=RNG_BLOCK, seed=1, execution=ExecutionOptions(workers=2, cluster=client.scheduler.address))
     with pytest.raises(ClusterError, match="^threads=4: applies to one process"):
-        run_study(STUDY, samples=RNG_BLOCK, seed=1, threads=4, client=client)
+        run_study(STUDY, samples=RNG_BLOCK, seed=1, execution=ExecutionOptions(threads=4, client=client))
 
 
 # --- faults ----------------------------------------------------------------------------------------
@@ -419,8 +420,7 @@ def test_interrupt_cancels_the_tasks(client, monkeypatch, tmp_path):
 
     try:
         with pytest.raises(KeyboardInterrupt):  # 40 tasks of one block; block 0 done, the others held
-            run_study(STUDY, samples=40 * RNG_BLOCK, seed=SEED, chunk_size=RNG_BLOCK, client=client,
-                      progress=interrupt)
+            run_study(STUDY, samples=40 * RNG_BLOCK, seed=SEED, execution=ExecutionOptions(chunk_size=RNG_BLOCK, client=client, progress=interrupt))
         assert queued and queued[0] > 2  # the interrupt came while tasks were waiting on the cluster
         deadline = time.monotonic() + 5.0
         while _run_tasks(client, "gated_summaries-") and time.monotonic() < deadline:
@@ -493,7 +493,7 @@ def test_sensitivity_on_dask_is_bit_identical(client, monkeypatch):
     seen = []
     with DaskBackend(client) as b:
         rows = evaluate(su, X, backend=b)
-    res = run_sensitivity(su, client=client, progress=lambda stage, n, total: seen.append((stage, n, total)))
+    res = run_sensitivity(su, execution=ExecutionOptions(client=client, progress=lambda stage, n, total: seen.append((stage, n, total))))
     for m in ref:
         for o in su.outputs:
             np.testing.assert_array_equal(rows[m][o], ref[m][o], err_msg=f"{m} {o}")
@@ -578,11 +578,11 @@ def test_tls_cluster_needs_certificates_and_then_gives_the_local_numbers(tmp_pat
         address = cluster.scheduler_address
         assert address.startswith("tls://")
         with pytest.raises(ClusterError, match=r"tls:// needs the client's certificates.*distributed\.comm\.tls"):
-            run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, cluster=address)
+            run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, execution=ExecutionOptions(cluster=address))
         with dask.config.set({"distributed.comm.tls.ca-file": str(cert), "distributed.comm.tls.client.cert": str(cert),
                               "distributed.comm.tls.client.key": str(key),
                               "distributed.comm.require-encryption": True}):
-            res = run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, cluster=address)
+            res = run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED, execution=ExecutionOptions(cluster=address))
     restore_environ(environ)
     local = run_study(STUDY, samples=2 * RNG_BLOCK, seed=SEED)
     assert res.provenance["backend"]["scheduler"] == address

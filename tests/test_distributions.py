@@ -26,6 +26,7 @@ from tolerance.results.distributions import (
 )
 from tolerance.results.run_folder import load_run, write_run
 from tolerance.simulation.block_summary import MANTISSA_BITS, bin_of
+from tolerance.simulation.execution import ExecutionOptions
 
 from .conftest import STUDY_FILE
 
@@ -64,7 +65,7 @@ def test_counts_are_the_samples_binned_on_the_fine_grid(kept):
 def test_persisted_counts_are_bit_identical_for_any_chunk_size_and_workers(paper_study):
     files = set()
     for extra in ({"chunk_size": 4096}, {"chunk_size": 16384}, {"chunk_size": 4096, "workers": 2}):
-        res = run_study(paper_study, samples=N, seed=4, keep_samples=False, **extra)
+        res = run_study(paper_study, samples=N, seed=4, keep_samples=False, execution=ExecutionOptions(**extra))
         files.add(distributions_bytes(res.distributions, res.study.samples))
     assert len(files) == 1
 

@@ -37,7 +37,14 @@ import tomli_w
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from tolerance.allocation import AllocationResult, Cost, Input, Requirement, allocate
+from tolerance.allocation import (
+    AllocationResult,
+    AllocationSettings,
+    Cost,
+    Input,
+    Requirement,
+    allocate,
+)
 from tolerance.cli import main
 from tolerance.errors import AllocationError, ToleranceError
 from tolerance.study.schema import field_path
@@ -269,7 +276,9 @@ def _api_call(draw):
     model, method, req = value["model"], value["method"], value["requirement"]
 
     def call():
-        return allocate(model, [Input(**spec) for spec in inputs], Requirement(**req), method, seed=1, **kw)
+        sizes = {k: v for k, v in kw.items() if k != "margin"}
+        return allocate(model, [Input(**spec) for spec in inputs], Requirement(**req), method, seed=1, **sizes,
+                        settings=AllocationSettings(margin=kw["margin"]))
 
     what = f"{model.__name__} {method} {req} {first} {kw}"
     return what[:300], call

@@ -22,7 +22,15 @@ import numpy as np
 import pytest
 
 from tolerance import limits
-from tolerance.allocation import Cost, Input, Requirement, allocate, tradeoff, verify
+from tolerance.allocation import (
+    AllocationSettings,
+    Cost,
+    Input,
+    Requirement,
+    allocate,
+    tradeoff,
+    verify,
+)
 from tolerance.analysis.adaptive import plan_for
 from tolerance.analysis.allocation.rig import rig_inputs, rig_model
 from tolerance.analysis.allocation.rig_study import run_allocation
@@ -357,7 +365,7 @@ def test_a_coefficient_without_its_cost_is_an_error_naming_the_entry(tmp_path, a
     (lambda: Requirement(upper=1.0, rate="0.99"), r"^requirement: rate='0\.99': must be a number, not a string$"),
     (lambda: Requirement(std_max="0.1"), r"^requirement: std_max='0\.1': must be a number"),
     (lambda: Cost.reciprocal("1"), r"^cost: B='1': must be a number, not a string$"),
-    (lambda: allocate(_stack, INPUTS, REQ, "monte_carlo", margin="0.01"), r"^margin='0\.01': must be \"auto\""),
+    (lambda: allocate(_stack, INPUTS, REQ, "monte_carlo", settings=AllocationSettings(margin="0.01")), r"^margin='0\.01': must be \"auto\""),
     (lambda: allocate(_stack, INPUTS, REQ, "monte_carlo", samples=4096.0), r"^samples=4096\.0: must be a whole"),
 ])
 def test_the_allocation_api_refuses_numbers_that_are_not_numbers(make, pattern):

@@ -9,6 +9,7 @@ import pytest
 from tolerance.analysis.accuracy import run_study
 from tolerance.cli import main
 from tolerance.errors import ToleranceError
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.memory import parse_size, run_bytes
 
 from .conftest import STUDY_FILE
@@ -51,11 +52,11 @@ def test_parse_size():
 
 @pytest.mark.parametrize("engine", ["numba", "numpy"])
 def test_estimate_bounds_the_real_peak(paper_study, engine):
-    run_study(paper_study, samples=500, seed=1, engine=engine)  # compile / warm caches first
+    run_study(paper_study, samples=500, seed=1, execution=ExecutionOptions(engine=engine))  # compile / warm caches first
     n = 40_000
     tracemalloc.start()
     try:
-        res = run_study(paper_study, samples=n, seed=1, engine=engine)
+        res = run_study(paper_study, samples=n, seed=1, execution=ExecutionOptions(engine=engine))
         res.samples_frame()
         _, peak = tracemalloc.get_traced_memory()
     finally:
@@ -67,4 +68,4 @@ def test_estimate_bounds_the_real_peak(paper_study, engine):
 
 def test_guard_is_a_tolerance_error(paper_study):
     with pytest.raises(ToleranceError, match="would need about"):
-        run_study(paper_study, samples=10**7, seed=1, max_memory=2**20)
+        run_study(paper_study, samples=10**7, seed=1, execution=ExecutionOptions(max_memory=2**20))

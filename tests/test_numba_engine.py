@@ -10,6 +10,7 @@ from tolerance.model.scenario import ModelOptions  # noqa: E402
 from tolerance.simulation.compiled import simulate_dockings_numba  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.engines import resolve_engine  # noqa: E402
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo  # noqa: E402
 from tolerance.simulation.numpy_engine import simulate_dockings  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
@@ -66,8 +67,8 @@ def test_exact_chain_is_left_to_numpy(rig, scenario):
 def test_monte_carlo_engines_agree(rig, scenario):
     comp = Compensation(0.73, 0.60)
     kw = dict(samples=3000, seed=11)
-    a = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), engine="numpy", **kw)
-    b = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), engine="numba", chunk_size=1000, **kw)
+    a = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **kw, execution=ExecutionOptions(engine="numpy"))
+    b = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **kw, execution=ExecutionOptions(engine="numba", chunk_size=1000))
     for mode in a:
         np.testing.assert_allclose(b[mode]["max_gap"], a[mode]["max_gap"], rtol=0, atol=1e-12)
         np.testing.assert_array_equal(b[mode]["in_limits"], a[mode]["in_limits"])
@@ -78,7 +79,7 @@ def test_explicit_numba_on_an_unsupported_model_is_an_error_not_a_silent_fallbac
 
     with pytest.raises(ToleranceError, match="first_order"):
         monte_carlo(rig, scenario, MODES, Compensation(), ModelOptions(pose_error="exact"),
-                    samples=10, seed=1, engine="numba")
+                    samples=10, seed=1, execution=ExecutionOptions(engine="numba"))
     assert resolve_engine(ModelOptions(), "auto", rig) == "numba"
 
 
@@ -102,10 +103,12 @@ def test_parallel_kernel_is_bit_identical_whatever_the_thread_count(rig, scenari
 
 def test_monte_carlo_numbers_do_not_depend_on_threads_workers_or_chunks(rig, scenario):
     comp = Compensation(0.73, 0.60)
-    kw = dict(samples=2 * 4096 + 77, seed=5, engine="numba")
-    ref = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), threads=1, chunk_size=4096, **kw)
+    kw = dict(samples=2 * 4096 + 77, seed=5)
+    ref = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **kw,
+                      execution=ExecutionOptions(engine="numba", threads=1, chunk_size=4096))
     for extra in (dict(threads=2), dict(), dict(threads=2, chunk_size=100_000), dict(workers=2, chunk_size=4096)):
-        got = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **{"chunk_size": 4096, **extra, **kw})
+        got = monte_carlo(rig, scenario, MODES, comp, ModelOptions(), **kw,
+                          execution=ExecutionOptions(**{"engine": "numba", "chunk_size": 4096, **extra}))
         for mode in ref:
             for key in ("max_gap", "std_gap", "in_limits"):
                 np.testing.assert_array_equal(got[mode][key], ref[mode][key], err_msg=f"{extra} {mode}.{key}")
@@ -129,9 +132,9 @@ def test_run_study_records_threads_and_versions_are_cached(paper_study):
     from tolerance.analysis.accuracy import run_study
     from tolerance.analysis.provenance import package_versions
 
-    res = run_study(paper_study, samples=300, seed=3, engine="numba", threads=1)
+    res = run_study(paper_study, samples=300, seed=3, execution=ExecutionOptions(engine="numba", threads=1))
     assert res.provenance["engine"] == "numba" and res.provenance["threads"] == 1
-    assert run_study(paper_study, samples=300, seed=3, engine="numpy").provenance["threads"] == 1
+    assert run_study(paper_study, samples=300, seed=3, execution=ExecutionOptions(engine="numpy")).provenance["threads"] == 1
     v = package_versions()
     v["numpy"] = "changed"
     assert package_versions()["numpy"] == np.__version__  # a copy each call

@@ -4,6 +4,7 @@ and a run that overlaps its chunks gives the numbers of one that does not."""
 
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from tolerance.analysis.streaming import rank_windows, summary_statistics
 from tolerance.simulation import cancel
 from tolerance.simulation import monte_carlo as mc_module
 from tolerance.simulation.backends import OVERLAP, LocalBackend, overlap
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
 from tolerance.simulation.random import RNG_BLOCK
 
@@ -145,10 +147,11 @@ def test_a_run_that_overlaps_its_chunks_gives_the_same_numbers(paper_study, monk
     """threads=2 (each chunk on the 2-thread kernel, two chunks in flight) against threads=1 (one
     chunk at a time, single-threaded kernel): the same bits, per rotor and in the streamed summary."""
     samples = 5 * RNG_BLOCK - 77
-    kw = dict(samples=samples, seed=7, chunk_size=RNG_BLOCK, engine="numba")
-    one = monte_carlo(*_study_args(paper_study), threads=1, **kw)
+    kw = dict(samples=samples, seed=7)
+    ex = ExecutionOptions(chunk_size=RNG_BLOCK, engine="numba")
+    one = monte_carlo(*_study_args(paper_study), **kw, execution=replace(ex, threads=1))
     spy = _spy_on(monkeypatch, "simulate_blocks")
-    two = monte_carlo(*_study_args(paper_study), threads=2, **kw)
+    two = monte_carlo(*_study_args(paper_study), **kw, execution=replace(ex, threads=2))
     assert spy["peak"] == 2 and any(t.startswith("tolerance-job") for t in spy["threads"])
     for m in one:
         for k in one[m]:
@@ -158,7 +161,8 @@ def test_a_run_that_overlaps_its_chunks_gives_the_same_numbers(paper_study, monk
     stats = []
     for threads in (1, 2):
         spy = _spy_on(monkeypatch, "summarise_blocks")
-        run = summarise_run(*_study_args(paper_study), threshold=0.05, threads=threads, keep=False, **kw)
+        run = summarise_run(*_study_args(paper_study), threshold=0.05, keep=False, **kw,
+                            execution=replace(ex, threads=threads))
         assert spy["peak"] == threads
         w = rank_windows(run.summary, 0.95, "percentile")
         spy = _spy_on(monkeypatch, "select_blocks")  # the second pass, regenerating the blocks
@@ -171,19 +175,19 @@ def test_a_run_that_overlaps_its_chunks_gives_the_same_numbers(paper_study, monk
 def test_overlap_is_not_used_with_one_kernel_thread(paper_study, monkeypatch):
     """--threads 1 stays on one core: its chunks run one at a time, in the calling thread."""
     spy = _spy_on(monkeypatch, "simulate_blocks")
-    monte_carlo(*_study_args(paper_study), samples=3 * RNG_BLOCK, seed=7, chunk_size=RNG_BLOCK, engine="numba",
-                threads=1)
+    monte_carlo(*_study_args(paper_study), samples=3 * RNG_BLOCK, seed=7, execution=ExecutionOptions(chunk_size=RNG_BLOCK, engine="numba", threads=1))
     assert spy["peak"] == 1 and spy["threads"] == {threading.current_thread().name}
 
 
 FIRST_USE = """
 import sys
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo
 from tolerance.study.study_file import load_study
 st = load_study(sys.argv[1])
 assert "numba" not in sys.modules
 out = monte_carlo(st.rig, st.scenario, st.modes, st.compensation, st.options, samples=3 * 4096, seed=7,
-                  chunk_size=4096, engine="numba", threads=2)
+                  execution=ExecutionOptions(chunk_size=4096, engine="numba", threads=2))
 print(sorted(out))
 """
 

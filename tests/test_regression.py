@@ -18,6 +18,7 @@ from tolerance.analysis.sensitivity.run import run_sensitivity
 from tolerance.analysis.validation.run import run_validation
 from tolerance.results.folder import json_safe
 from tolerance.simulation.draws import motion_errors, targets
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.numpy_engine import simulate_dockings
 from tolerance.simulation.random import block_normals
 
@@ -183,7 +184,7 @@ def test_sensitivity_indices_are_bit_identical_but_for_the_sentences(name, metho
     if engine == "numba":
         pytest.importorskip("numba")
     ref = _without_words(_ref(name))
-    res = run_sensitivity(SENS, method=method, samples=ref["samples"], seed=ref["seed"], engine=engine).to_dict()
+    res = run_sensitivity(SENS, method=method, samples=ref["samples"], seed=ref["seed"], execution=ExecutionOptions(engine=engine)).to_dict()
     modes = res["modes"]
     for per in modes.values():
         for e in per.values():

@@ -19,6 +19,7 @@ from tolerance.model.ik import least_squares_solve, newton_ik
 from tolerance.model.kinematics import Chain, inverse_transform, rot_z, vee
 from tolerance.simulation.draws import targets
 from tolerance.simulation.engines import resolve_engine
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo
 from tolerance.study.rig_file import load_rig
 from tolerance.study.study_file import load_study
@@ -189,7 +190,7 @@ def test_a_6_link_rig_without_closed_form_docks_like_the_paper_rig(tmp_path, rig
     np.testing.assert_allclose(rig6.inverse(rig.forward(q)), q, atol=1e-9)
     modes = [parse_mode(m) for m in ("none", "I", "II-2")]
     sc = dataclasses.replace(paper_study.scenario)  # roll scatter 1°: followed by the roll joint
-    kw = dict(samples=600, seed=11, engine="numpy")
+    kw = dict(samples=600, seed=11, execution=ExecutionOptions(engine="numpy"))
     a = monte_carlo(rig6, sc, modes, paper_study.compensation, paper_study.options, **kw)
     b = monte_carlo(rig.scaled(0.0), sc, modes, paper_study.compensation, paper_study.options, **kw)
     for m in ("none", "I", "II-2"):
@@ -242,9 +243,11 @@ def test_numba_is_refused_in_one_line_and_auto_falls_back(tmp_path, capsys, stud
 
 def test_numpy_results_do_not_depend_on_the_chunk_size(study5):
     st = study5
-    kw = dict(samples=5000, seed=12, engine="auto")
-    a = monte_carlo(st.rig, st.scenario, st.modes, st.compensation, st.options, chunk_size=4096, **kw)
-    b = monte_carlo(st.rig, st.scenario, st.modes, st.compensation, st.options, chunk_size=8192, **kw)
+    kw = dict(samples=5000, seed=12)
+    a = monte_carlo(st.rig, st.scenario, st.modes, st.compensation, st.options, **kw,
+                    execution=ExecutionOptions(engine="auto", chunk_size=4096))
+    b = monte_carlo(st.rig, st.scenario, st.modes, st.compensation, st.options, **kw,
+                    execution=ExecutionOptions(engine="auto", chunk_size=8192))
     for m in a:
         for key in ("max_gap", "std_gap", "in_limits"):
             np.testing.assert_array_equal(a[m][key], b[m][key])

@@ -15,6 +15,7 @@ from tolerance.analysis.allocation.rig import (
 from tolerance.analysis.allocation.verify import VERIFY_CHUNK
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.study.study_file import load_study
 
 from .conftest import ROOT
@@ -248,7 +249,7 @@ def one_process(small_run):
     import tolerance
 
     p, out, a = small_run
-    return tolerance.run_allocation(p, workers=1)
+    return tolerance.run_allocation(p, execution=ExecutionOptions(workers=1))
 
 
 @pytest.mark.slow  # processes of their own (workers, a cluster or a fresh interpreter): .ci/run runs it

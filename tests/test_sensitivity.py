@@ -8,13 +8,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-# not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
 from tolerance.analysis.sensitivity.design import setup as sensitivity_setup
 from tolerance.analysis.sensitivity.evaluate import evaluate, linear_contributions
 from tolerance.analysis.sensitivity.inputs import Input
 from tolerance.analysis.sensitivity.run import run_sensitivity
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
+
+# not imported as `setup`: pytest 8.0 would call a module-level setup() as the module's xunit setup
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.study.study_file import load_study
 
 from .conftest import ROOT
@@ -326,8 +328,8 @@ def test_bounded_normal_stays_in_band_for_large_k():
 def test_workers_do_not_change_numbers(sens_study):
     """Two worker processes dock the rows (about two jobs each) and run the analyses: the numbers of one process."""
     su = _small(sensitivity_setup(sens_study, samples=16), ["link1.dalpha", "link5.dtheta", "link4.da"], outputs=("max_gap", "axial"))
-    one = run_sensitivity(su, workers=1)
-    two = run_sensitivity(su, workers=2)
+    one = run_sensitivity(su, execution=ExecutionOptions(workers=1))
+    two = run_sensitivity(su, execution=ExecutionOptions(workers=2))
     assert json.dumps(one.to_dict()["modes"], sort_keys=True) == json.dumps(two.to_dict()["modes"], sort_keys=True)
     assert one.provenance["backend"] == {"kind": "local", "workers": 1}
     assert two.provenance["backend"] == {"kind": "local", "workers": 2} and two.provenance["threads"] == 1
@@ -364,7 +366,7 @@ def test_compiled_and_numpy_engines_agree_on_a_sobol_design(sens_study, gap):
         np.testing.assert_array_equal(got[m]["pass"], ref[m]["pass"])
         assert got[m]["_outside_limits"] == ref[m]["_outside_limits"] > 0
     assert 0 < ref["none"]["pass"].mean() < 1  # both values of the indicator occur: a flip would show
-    assert run_sensitivity(su, engine="numpy").provenance["engine"] == "numpy"
+    assert run_sensitivity(su, execution=ExecutionOptions(engine="numpy")).provenance["engine"] == "numpy"
 
 
 def test_rows_do_not_depend_on_jobs_workers_threads(sens_study, monkeypatch):

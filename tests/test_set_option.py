@@ -8,6 +8,7 @@ import pytest
 
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.study.overrides import flatten, parse_override
 from tolerance.study.study_file import load_study
 
@@ -184,6 +185,6 @@ def test_python_arguments_are_named_as_the_caller_wrote_them():
     with pytest.raises(ArgumentError, match=r"^seed=-1: "):
         run_study(STUDY_FILE, samples=100, seed=-1)
     with pytest.raises(ArgumentError, match=r"^cluster='bogus': not a cluster"):
-        run_study(STUDY_FILE, samples=100, cluster="bogus")
+        run_study(STUDY_FILE, samples=100, execution=ExecutionOptions(cluster="bogus"))
     # and the command line names its options for the same errors
     assert e.value.as_option("--samples") == "--samples 1: " + e.value.reason

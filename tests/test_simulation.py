@@ -6,6 +6,7 @@ import pytest
 from tolerance.model.compensation import Compensation, parse_mode
 from tolerance.model.scenario import ModelOptions
 from tolerance.simulation.draws import motion_errors, targets
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo
 from tolerance.simulation.numpy_engine import simulate_dockings
 from tolerance.simulation.random import RNG_BLOCK, block_normals
@@ -16,9 +17,10 @@ MODES = tuple(parse_mode(m) for m in ("none", "I", "II-1", "II-2"))
 COMP = Compensation(0.73, 0.60)
 
 
-def _mc(rig, scenario, samples, **kw):
-    kw.setdefault("engine", "numpy")
-    return monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=samples, seed=99, **kw)
+def _mc(rig, scenario, samples, **execution):
+    execution.setdefault("engine", "numpy")
+    return monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=samples, seed=99,
+                       execution=ExecutionOptions(**execution))
 
 
 def _assert_same(a, b, n=None):
@@ -49,8 +51,8 @@ def test_smaller_run_is_prefix_of_larger(rig, scenario):
 
 
 def test_seed_changes_numbers(rig, scenario):
-    a = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=500, seed=1, engine="numpy")
-    b = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=500, seed=2, engine="numpy")
+    a = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=500, seed=1, execution=ExecutionOptions(engine="numpy"))
+    b = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=500, seed=2, execution=ExecutionOptions(engine="numpy"))
     assert not np.array_equal(a["none"]["max_gap"], b["none"]["max_gap"])
 
 
@@ -153,7 +155,7 @@ def test_motion_errors_equal_the_matrix_product(rig):
 
 def test_a_range_of_blocks_is_that_slice_of_the_whole_run(rig, scenario):
     n = 3 * RNG_BLOCK + 100
-    whole = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=n, seed=7, chunk_size=RNG_BLOCK)
+    whole = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=n, seed=7, execution=ExecutionOptions(chunk_size=RNG_BLOCK))
     part = monte_carlo(rig, scenario, MODES, COMP, ModelOptions(), samples=n, seed=7, blocks=(1, 4))
     for m in whole:
         for k in ("max_gap", "std_gap", "in_limits"):

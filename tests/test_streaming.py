@@ -29,6 +29,7 @@ from tolerance.simulation.block_summary import (
     select,
     summarise,
 )
+from tolerance.simulation.execution import ExecutionOptions
 from tolerance.simulation.monte_carlo import monte_carlo, summarise_run
 from tolerance.simulation.random import RNG_BLOCK
 
@@ -196,7 +197,7 @@ def test_second_pass_regenerated_equals_kept_arrays_and_chunk_size(paper_study):
     common = {"samples": 9000, "seed": 4, "threshold": st.threshold}
     out = []
     for keep, chunk in ((True, 4096), (False, 4096), (False, 16384)):
-        run = summarise_run(*args, **common, keep=keep, chunk_size=chunk)
+        run = summarise_run(*args, **common, keep=keep, execution=ExecutionOptions(chunk_size=chunk))
         assert run.regenerates is not keep
         w = rank_windows(run.summary, st.confidence, st.upper_limit)
         out.append({k: v.to_dict() for k, v in summary_statistics(run.summary, w, run.select(w)).items()})
@@ -225,7 +226,7 @@ def test_second_pass_reads_the_samples_file_instead_of_simulating_again(tmp_path
     w = SamplesWriter(tmp_path, "parquet", [m.name for m in paper_study.modes])
     seen.clear()
     res = run_study(paper_study, samples=9000, seed=6, keep_samples=True, on_chunk=w, reread=w.read_back,
-                    chunk_size=RNG_BLOCK, second_progress=seen.append)
+                    second_progress=seen.append, execution=ExecutionOptions(chunk_size=RNG_BLOCK))
     assert seen == [RNG_BLOCK, RNG_BLOCK, 9000 - 2 * RNG_BLOCK]
     w.close()
     second = res.provenance["second_pass"]

@@ -34,6 +34,7 @@ _LAZY = {
     "run_validation": "analysis.validation.run",
     "RigAllocation": "analysis.allocation.rig_study",
     "run_allocation": "analysis.allocation.rig_study",
+    "ExecutionOptions": "simulation.execution",
 }
 
 

@@ -3,6 +3,7 @@
 from .analysis.allocation import (
     AllocationError,
     AllocationResult,
+    AllocationSettings,
     Baseline,
     Cost,
     InfeasibleRequirementError,
@@ -20,5 +21,5 @@ from .analysis.allocation import (
 
 __all__ = [
     "Cost", "Input", "Requirement", "allocate", "tradeoff", "uniform_scaling", "verify", "crn_rate", "crn_std",
-    "AllocationResult", "Baseline", "Verification", "OutputCheck", "AllocationError", "InfeasibleRequirementError",
+    "AllocationResult", "AllocationSettings", "Baseline", "Verification", "OutputCheck", "AllocationError", "InfeasibleRequirementError",
 ]

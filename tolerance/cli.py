@@ -17,6 +17,7 @@ from . import __version__
 from .errors import ArgumentError, ToleranceError
 from .limits import CRN_SAMPLES, RUN_SAMPLES, TARGETS, VERIFY_SAMPLES
 from .quantities import check_seed
+from .simulation.execution import ExecutionOptions
 from .terminal import escape_controls
 
 __all__ = ["main"]
@@ -464,9 +465,9 @@ def _cmd_sensitivity(args) -> int:
         workers = 1 if args.cluster is not None else max(1, min(os.cpu_count() or 1, len(su.modes) * len(su.outputs)))
     _compile_note(args, args.engine, su.study.options, su.study.rig)
     with _Bars(_progress(args), su.study.name) as bars:
-        result = run_sensitivity(su, workers=workers, progress=bars.stage_callback, command=args.command_line,
-                                 max_memory=args.max_memory, cluster=args.cluster, engine=args.engine,
-                                 threads=args.threads)
+        execution = ExecutionOptions(workers=workers, progress=bars.stage_callback, max_memory=args.max_memory,
+                                     cluster=args.cluster, engine=args.engine, threads=args.threads)
+        result = run_sensitivity(su, command=args.command_line, execution=execution)
     errors: list[str] = []
     write_sensitivity(result, out, force=args.force)
     _render_report(args, out, errors)
@@ -556,8 +557,8 @@ def _cmd_validate(args) -> int:
         _compile_note(args, "auto", study.options, study.rig)
     with _Bars(_progress(args), study.name, total=total) as bars:
         result = run_validation(study, args.measurements, simulation=simulation, samples=args.samples,
-                                seed=args.seed, progress=bars.rotor_callback, command=args.command_line,
-                                max_memory=args.max_memory)
+                                seed=args.seed, command=args.command_line,
+                                execution=ExecutionOptions(progress=bars.rotor_callback, max_memory=args.max_memory))
     errors: list[str] = []
     write_validation(result, out, force=args.force)
     _render_report(args, out, errors)
@@ -591,10 +592,11 @@ def _cmd_allocate(args) -> int:
     else:
         workers = 1 if args.cluster is not None else max(1, min(os.cpu_count() or 1, 4))
     with _Bars(_progress(args), study.name) as bars:
+        execution = ExecutionOptions(progress=bars.stage_callback, max_memory=args.max_memory, workers=workers,
+                                     cluster=args.cluster)
         result = run_allocation(study, samples=args.samples, seed=args.seed, targets=args.targets,
                                 verify_samples=args.verify_samples, optimiser=args.optimiser, tradeoff=args.tradeoff,
-                                progress=bars.stage_callback, command=args.command_line, max_memory=args.max_memory,
-                                workers=workers, cluster=args.cluster)
+                                command=args.command_line, execution=execution)
     errors: list[str] = []
     write_allocation(result, out, force=args.force)
     _render_report(args, out, errors)
@@ -664,13 +666,14 @@ def _cmd_run(args) -> int:
         writer = samples_writer(tmp, study.samples_format, [m.name for m in study.modes])
         try:
             with _Bars(_progress(args), study.name, total=total) as bars:
+                execution = ExecutionOptions(chunk_size=args.chunk_size, workers=args.workers, engine=args.engine,
+                                             progress=bars.rotor_callback, threads=args.threads,
+                                             max_memory=args.max_memory, cluster=args.cluster)
                 result = run_study(
-                    study, samples=args.samples, seed=args.seed, chunk_size=args.chunk_size,
-                    workers=args.workers, engine=args.engine, progress=bars.rotor_callback, threads=args.threads,
-                    command=args.command_line, max_memory=args.max_memory, on_block=bars.block_callback,
+                    study, samples=args.samples, seed=args.seed, execution=execution,
+                    command=args.command_line, on_block=bars.block_callback,
                     on_chunk=writer, reread=writer.read_back if writer is not None else None,
                     second_progress=bars.second_pass_callback,
-                    cluster=args.cluster,
                 )
         finally:
             if writer is not None:
@@ -742,7 +745,7 @@ def _set_named(args, exc: BaseException) -> BaseException:
 
 #: The command-line option of each keyword argument that an :class:`ArgumentError` can name.
 _OPTIONS = {"samples": "--samples", "seed": "--seed", "cluster": "--cluster", "workers": "--workers",
-            "threads": "--threads", "engine": "--engine"}
+            "threads": "--threads", "engine": "--engine", "chunk_size": "--chunk-size", "max_memory": "--max-memory"}
 
 
 def _one_line(exc: BaseException) -> str:

@@ -5,16 +5,17 @@ from __future__ import annotations
 import os
 import platform
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ToleranceError
+from ..limits import CHUNK_SIZE
 from ..quantities import INDEXES, index_field
-from ..simulation.backends import DASK_MIN_CHUNK, chunks_here, open_backend
 from ..simulation.block_summary import merge_selected, select, summarise
 from ..simulation.engines import engine_loader, resolve_engine
+from ..simulation.execution import ExecutionOptions
 from ..simulation.memory import check_memory, run_bytes
 from ..simulation.monte_carlo import monte_carlo, summarise_run
 from ..simulation.random import BIT_GENERATOR, RNG_BLOCK, SEEDING, draw_order
@@ -158,17 +159,10 @@ def run_study(
     *,
     samples: int | str | None = None,
     seed: int | None = None,
-    chunk_size: int | None = None,
-    workers: int = 1,
-    engine: str = "auto",
-    threads: int | None = None,
-    progress: Callable[[int], None] | None = None,
+    execution: ExecutionOptions | None = None,
     command: list[str] | None = None,
-    max_memory: int | None = None,
-    on_block: Callable[[BlockCheck], None] | None = None,
-    cluster=None,
-    client=None,
     keep_samples: bool | None = None,
+    on_block: Callable[[BlockCheck], None] | None = None,
     on_chunk: Callable[[int, dict], None] | None = None,
     reread: Callable[[], Callable | None] | None = None,
     second_progress: Callable[[int], None] | None = None,
@@ -186,38 +180,22 @@ def run_study(
         ``samples = "auto"`` in the study) chooses the number of rotors by the
         adaptive procedure of JCGM 101:2008 7.9 and the study's [adaptive] table
         (methods §6.6): the result equals a fixed run of as many rotors.
-    chunk_size : int, optional
-        Rotors per chunk (memory bound); never changes the numbers.
-    workers : int
-        Worker processes; never changes the numbers.
-    engine : ``"auto"``, ``"numpy"`` or ``"numba"``
-        ``auto`` uses the compiled kernel where it applies.
-    threads : int, optional
-        Threads of the compiled kernel in a single process (default: all of
-        numba's; worker processes run one thread each); never changes the numbers.
-    progress : callable, optional
-        ``progress(n)`` is called with the number of rotors of each finished chunk.
+    execution : ExecutionOptions, optional
+        How the run executes (:class:`~tolerance.simulation.execution.ExecutionOptions`), never
+        what it computes: the engine (``auto`` uses the compiled kernel where it applies), its
+        threads in one process, the worker processes or a Dask cluster (``cluster``, ``client``;
+        docs/cluster.md), the rotors per chunk (default: the study's ``output.chunk_size``), the
+        memory limit (default: 80 % of the memory available; a run that would need more is
+        refused before it allocates anything, an adaptive run at its cap, adaptive.max_samples)
+        and ``progress(n)``, called with the number of rotors of each finished chunk.
     command : list of str, optional
         The command line that asked for the run, recorded in the provenance.
-    max_memory : int, optional
-        Bytes the run may use (default: 80 % of the memory available); a run that
-        would need more is refused before it allocates anything (an adaptive run is
-        checked at its cap, adaptive.max_samples).
-    on_block : callable, optional
-        ``on_block(check)`` after each adaptive block (:class:`~tolerance.analysis.adaptive.BlockCheck`).
-    cluster : str or dask cluster, optional
-        Run the chunks as tasks of a Dask cluster (docs/cluster.md): ``"local"`` or
-        ``"local:N"`` starts a local cluster of N worker processes for this run;
-        ``"tcp://HOST:PORT"``, ``"tls://HOST:PORT"`` or the path of a scheduler file
-        reaches a running one, as does a cluster object (e.g. ``LocalCluster``). A bad
-        value or an unreachable cluster is a :class:`~tolerance.errors.ClusterError`
-        before any work. Never changes the numbers.
-    client : distributed.Client, optional
-        Run the chunks on this client's cluster (left open). Never changes the numbers.
     keep_samples : bool, optional
         Keep the per-rotor samples (default: unless the study's ``output.samples_format`` is
         ``"none"``). They are kept in memory as :attr:`StudyResult.per_rotor`, or, with
         ``on_chunk``, handed to it chunk by chunk and not kept.
+    on_block : callable, optional
+        ``on_block(check)`` after each adaptive block (:class:`~tolerance.analysis.adaptive.BlockCheck`).
     on_chunk : callable, optional
         ``on_chunk(lo, {mode: (max_gap, std_gap, in_limits)})`` receives the per-rotor results of
         each chunk in rotor order when samples are kept (the samples file written block by block).
@@ -233,102 +211,140 @@ def run_study(
     same way whether or not samples are kept; without kept samples memory does not grow with
     the number of rotors.
     """
+    execution = ExecutionOptions.of(execution)
+    study, seed_source = _resolved(study, samples, seed)
+    plan = plan_for(study) if study.auto else None
+    chunk = execution.chunk_rotors(study.chunk_size)
+    used_engine = resolve_engine(study.options, execution.engine, study.rig)
+    keep = study.samples_format != "none" if keep_samples is None else bool(keep_samples)
+    in_memory = plan is not None or (keep and on_chunk is None)  # an adaptive run holds its rotors
+    _check_memory(study, plan, chunk, execution, in_memory, used_engine)
+    clock = Clock()
+    with execution.opened() as backend:  # reached before any work
+        used_threads = backend.kernel_threads(used_engine, execution.threads)
+        backend_info = backend.describe()
+        here = execution.on(backend, chunk_size=chunk, threads=used_threads)
+        if plan is None:
+            run = _FixedRun(study, here, keep, in_memory, on_chunk, reread, second_progress)
+        else:
+            run = _AdaptiveRun(study, plan, here, keep, on_chunk, on_block)
+        run.simulate(clock)
+    prov = provenance(
+        run.study, clock, command=command,
+        platform=platform.platform(),
+        rig_file=os.path.normpath(study.rig.source) if study.rig.source else None,
+        rig_sha256=study.rig.sha256,
+        seed=study.seed,
+        seed_source=seed_source,
+        samples=run.study.samples,
+        rng={"bit_generator": BIT_GENERATOR, "seeding": SEEDING, "block_rotors": RNG_BLOCK,
+             "draw_order": draw_order(study.rig.drives.sources)},
+        engine=used_engine,
+        engine_loader=engine_loader(used_engine),
+        chunk_size=run.chunk,
+        workers=backend_info["workers"],
+        threads=used_threads,
+        backend=backend_info,
+        **({} if run.lookahead is None else {"adaptive_lookahead": run.lookahead}),
+        simulation_time_s=round(run.t_sim, 4),
+        second_pass=run.second,
+    )
+    return StudyResult(study=run.study, per_rotor=run.per_rotor, statistics=run.stats, provenance=prov,
+                       adaptive=run.record, distributions=run.distributions)
+
+
+def _resolved(study, samples, seed) -> tuple[Study, str]:
+    """The study of a run (loaded from a path or a dict) with its overrides and seed, and where
+    the seed came from."""
     if isinstance(study, (str, Path)):
         study = load_study(study)
     elif isinstance(study, dict):
         study = study_from_dict(study)
     study = study.with_overrides(samples=samples, seed=seed)
     study, seed_source = study.resolved_seed()
-    if seed is not None:
-        seed_source = "override"
-    plan = plan_for(study) if study.auto else None
-    dask = cluster is not None or client is not None
-    chunk = int(chunk_size or (max(study.chunk_size, DASK_MIN_CHUNK) if dask else study.chunk_size))
-    used_engine = resolve_engine(study.options, engine, study.rig)
-    keep = study.samples_format != "none" if keep_samples is None else bool(keep_samples)
+    return study, "override" if seed is not None else seed_source
+
+
+def _check_memory(study: Study, plan, chunk: int, execution: ExecutionOptions, in_memory: bool,
+                  engine: str) -> None:
+    """Refuse a run that would need more memory than ``execution.max_memory`` before any work."""
     most = study.samples if plan is None else plan.cap_rotors
-    in_memory = plan is not None or (keep and on_chunk is None)  # an adaptive run holds its rotors
+    points = study.scenario.circle.n_points
     check_memory(
-        run_bytes(most, len(study.modes), study.scenario.circle.n_points, chunk,
-                  chunks_here(workers=workers, cluster=cluster, client=client),
-                  keep_samples=in_memory, engine=used_engine),
+        run_bytes(most, len(study.modes), points, chunk, execution.chunks_here(), keep_samples=in_memory,
+                  engine=engine),
         what=("" if plan is None else "up to ") + f"{most:,} rotors in {len(study.modes)} modes with "
-             f"{study.scenario.circle.n_points:,} measuring points", limit=max_memory,
+             f"{points:,} measuring points", limit=execution.max_memory,
         options=("use fewer rotors (--samples), fewer measuring points, a smaller --chunk-size or fewer --workers, "
                  "or keep no samples in memory (--no-keep-samples)" if plan is None else
                  "use a smaller adaptive.max_samples or fewer measuring points (an adaptive run holds its rotors "
                  "in memory, with or without a samples file)"))
 
-    clock = Clock()
-    record = None
+
+class _FixedRun:
+    """A run of a fixed number of rotors: the streamed first pass and the second pass of the
+    percentiles (methods §7.8); :meth:`simulate` sets the results."""
+
     lookahead = None
-    with open_backend(workers=workers, cluster=cluster, client=client) as backend:  # reached before any work
-        used_threads = backend.kernel_threads(used_engine, threads)
-        backend_info = backend.describe()
+    record = None
+
+    def __init__(self, study: Study, execution: ExecutionOptions, keep: bool, in_memory: bool, on_chunk, reread,
+                 second_progress):
+        self.study, self.execution, self.chunk = study, execution, execution.chunk_size
+        self.keep, self.in_memory = keep, in_memory
+        self.on_chunk, self.reread, self.second_progress = on_chunk, reread, second_progress
+
+    def simulate(self, clock: Clock) -> None:
+        study, keep = self.study, self.keep
         t_start = clock.elapsed()
-        if plan is None:
-            run = summarise_run(
-                study.rig, study.scenario, study.modes, study.compensation, study.options,
-                samples=study.samples, seed=study.seed, threshold=study.threshold, chunk_size=chunk,
-                workers=workers, engine=engine, threads=used_threads, progress=progress,
-                on_block=on_chunk if keep else None, keep=True if in_memory else None, backend=backend,
-                reread=reread if keep and on_chunk is not None else None,
-            )
-            t_sim = clock.elapsed() - t_start
-            stats, kept_values, distributions = _statistics(
-                run.summary, lambda w: run.select(w, progress=second_progress), study)
-            per_rotor = run.per_rotor if in_memory else None
-            second = {"regenerated": run.regenerates, "read_from": run.second_pass_source,
-                      "time_s": round(clock.elapsed() - t_start - t_sim, 4), "kept_values": kept_values}
-        else:
-            # a pool or a cluster simulates as many adaptive blocks at once as it has workers, one job
-            # each; the rule is checked block by block, in order, so the numbers do not depend on it
-            ahead = backend.workers  # ≥ 1
-            if ahead > 1:
-                chunk = plan.block_rotors
+        run = summarise_run(
+            study.rig, study.scenario, study.modes, study.compensation, study.options,
+            samples=study.samples, seed=study.seed, threshold=study.threshold, execution=self.execution,
+            on_block=self.on_chunk if keep else None, keep=True if self.in_memory else None,
+            reread=self.reread if keep and self.on_chunk is not None else None,
+        )
+        self.t_sim = clock.elapsed() - t_start
+        self.stats, kept_values, self.distributions = _statistics(
+            run.summary, lambda w: run.select(w, progress=self.second_progress), study)
+        self.per_rotor = run.per_rotor if self.in_memory else None
+        self.second = {"regenerated": run.regenerates, "read_from": run.second_pass_source,
+                       "time_s": round(clock.elapsed() - t_start - self.t_sim, 4), "kept_values": kept_values}
 
-            def simulate(first: int, last: int) -> dict:  # random blocks [first, last) of the longest run
-                return monte_carlo(
-                    study.rig, study.scenario, study.modes, study.compensation, study.options,
-                    samples=plan.cap_rotors, seed=study.seed, chunk_size=chunk, workers=workers,
-                    engine=engine, threads=used_threads, progress=progress, backend=backend, blocks=(first, last),
-                )
 
-            per_rotor, record, simulated = run_adaptive(simulate, plan, [m.name for m in study.modes],
-                                                        on_block=on_block, ahead=ahead)
-            study = study.with_overrides(samples=record.samples)
-            t_sim = clock.elapsed() - t_start
-            res = {m: (v["max_gap"], v["std_gap"], v["in_limits"]) for m, v in per_rotor.items()}
-            stats, kept_values, distributions = _statistics(
-                summarise(0, res, float(study.threshold)),
-                lambda windows: merge_selected([select({m: (mx, sd) for m, (mx, sd, _) in res.items()}, windows)]),
-                study)
-            second = {"regenerated": False, "read_from": "memory", "time_s": round(clock.elapsed() - t_start - t_sim, 4),
-                      "kept_values": kept_values}  # the rotors are in memory: the second pass reads them
-            lookahead = {"ahead": ahead, "blocks_simulated": simulated}  # surplus blocks: simulated, not used
-            if keep and on_chunk is not None:  # the samples file of an adaptive run, in one piece
-                on_chunk(0, res)
-            if not keep or on_chunk is not None:  # handed to on_chunk: not kept (written once, not twice)
-                per_rotor = None
-    prov = provenance(
-        study, clock, command=command,
-        platform=platform.platform(),
-        rig_file=os.path.normpath(study.rig.source) if study.rig.source else None,
-        rig_sha256=study.rig.sha256,
-        seed=study.seed,
-        seed_source=seed_source,
-        samples=study.samples,
-        rng={"bit_generator": BIT_GENERATOR, "seeding": SEEDING, "block_rotors": RNG_BLOCK,
-             "draw_order": draw_order(study.rig.drives.sources)},
-        engine=used_engine,
-        engine_loader=engine_loader(used_engine),
-        chunk_size=chunk,
-        workers=backend_info["workers"],
-        threads=used_threads,
-        backend=backend_info,
-        **({} if lookahead is None else {"adaptive_lookahead": lookahead}),
-        simulation_time_s=round(t_sim, 4),
-        second_pass=second,
-    )
-    return StudyResult(study=study, per_rotor=per_rotor, statistics=stats, provenance=prov, adaptive=record,
-                       distributions=distributions)
+class _AdaptiveRun:
+    """A run with ``samples = "auto"`` (methods §6.6): adaptive blocks until the rule holds, the
+    rotors in memory; :meth:`simulate` sets the results."""
+
+    def __init__(self, study: Study, plan, execution: ExecutionOptions, keep: bool, on_chunk, on_block):
+        self.study, self.plan, self.execution = study, plan, execution
+        self.keep, self.on_chunk, self.on_block = keep, on_chunk, on_block
+        # a pool or a cluster simulates as many adaptive blocks at once as it has workers, one job
+        # each; the rule is checked block by block, in order, so the numbers do not depend on it
+        self.ahead = execution.backend.workers  # ≥ 1
+        self.chunk = min(plan.block_rotors, CHUNK_SIZE.hi) if self.ahead > 1 else execution.chunk_size
+
+    def _blocks(self, first: int, last: int) -> dict:
+        """Random blocks [first, last) of the longest run."""
+        s = self.study
+        return monte_carlo(s.rig, s.scenario, s.modes, s.compensation, s.options, samples=self.plan.cap_rotors,
+                           seed=s.seed, execution=replace(self.execution, chunk_size=self.chunk), blocks=(first, last))
+
+    def simulate(self, clock: Clock) -> None:
+        t_start = clock.elapsed()
+        per_rotor, self.record, simulated = run_adaptive(self._blocks, self.plan, [m.name for m in self.study.modes],
+                                                         on_block=self.on_block, ahead=self.ahead)
+        study = self.study = self.study.with_overrides(samples=self.record.samples)
+        self.t_sim = clock.elapsed() - t_start
+        res = {m: (v["max_gap"], v["std_gap"], v["in_limits"]) for m, v in per_rotor.items()}
+        self.stats, kept_values, self.distributions = _statistics(
+            summarise(0, res, float(study.threshold)),
+            lambda windows: merge_selected([select({m: (mx, sd) for m, (mx, sd, _) in res.items()}, windows)]),
+            study)
+        self.second = {"regenerated": False, "read_from": "memory",
+                       "time_s": round(clock.elapsed() - t_start - self.t_sim, 4),
+                       "kept_values": kept_values}  # the rotors are in memory: the second pass reads them
+        self.lookahead = {"ahead": self.ahead, "blocks_simulated": simulated}  # surplus blocks: simulated, not used
+        if self.keep and self.on_chunk is not None:  # the samples file of an adaptive run, in one piece
+            self.on_chunk(0, res)
+        # handed to on_chunk: not kept (written once, not twice)
+        self.per_rotor = None if not self.keep or self.on_chunk is not None else per_rotor

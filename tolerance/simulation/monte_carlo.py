@@ -19,9 +19,13 @@ from ..model.scenario import ModelOptions, Scenario
 from .backends import Backend, LocalBackend, overlap
 from .block_summary import BlockSummary, merge, merge_selected, select, summarise
 from .draws import motion_errors, targets
-from .engines import numba_threads, resolve_threads, select_engine
+from .engines import numba_threads, select_engine
+from .execution import ExecutionOptions
 from .memory import CACHE_BYTES, CACHED_BYTES_PER_ROTOR_MODE
 from .random import N_POSE_NORMALS, RNG_BLOCK, fill_blocks
+
+#: Rotors per chunk when the execution options give none (4 random blocks).
+DEFAULT_CHUNK = 4 * RNG_BLOCK
 
 __all__ = ["monte_carlo", "BlockTask", "simulate_blocks", "chunk_ranges", "summarise_blocks", "select_blocks",
            "SummarisedRun", "summarise_run"]
@@ -69,6 +73,57 @@ def chunk_ranges(samples: int, chunk_size: int, blocks: tuple[int, int] | None =
     return [(b, min(b + per, last)) for b in range(first, last, per)]
 
 
+def _arrays(modes, size: int) -> dict:
+    """Per-rotor arrays of ``size`` rotors for every mode: ``{mode: {"max_gap", "std_gap", "in_limits"}}``."""
+    return {m.name: {"max_gap": np.empty(size), "std_gap": np.empty(size), "in_limits": np.empty(size, dtype=bool)}
+            for m in modes}
+
+
+def _store(out: dict, lo: int, res: dict) -> None:
+    """A chunk's per-rotor results ``res`` (rotors from ``lo`` of ``out``) into the arrays ``out``."""
+    for name, (mx, sd, ok) in res.items():
+        hi = lo + len(mx)
+        out[name]["max_gap"][lo:hi], out[name]["std_gap"][lo:hi] = mx, sd
+        out[name]["in_limits"][lo:hi] = ok
+
+
+def _block_task(rig, scenario, modes, comp, options, samples: int, seed: int, execution: ExecutionOptions,
+                backend: Backend | None) -> BlockTask:
+    """What a run simulates, with its engine checked (a bad or unsupported one fails before any
+    work) and the kernel threads each job runs on ``backend`` (default: ``execution.workers``
+    local processes)."""
+    if samples < 1:
+        raise ValueError(f"samples must be ≥ 1; got {samples}")
+    _, used = select_engine(options, execution.engine, rig)
+    run = backend if backend is not None else LocalBackend(execution.workers)
+    n_threads = run.kernel_threads(used, execution.threads)
+    return BlockTask(rig, scenario, tuple(modes), comp, options, seed, samples, execution.engine, n_threads)
+
+
+def _drive(task: BlockTask, fn, jobs: list, backend: Backend | None, workers: int, *, out: dict | None = None,
+           start: int = 0, on_block: Callable[[int, dict], None] | None = None,
+           progress: Callable[[int], None] | None = None):
+    """The chunk driver of every pass that simulates: ``fn(*job)`` of each job on ``backend``
+    (default: this process, or ``workers`` local processes), in block order. ``fn`` returns
+    ``(lo, res)`` (:func:`simulate_blocks`) or ``(BlockSummary, (lo, res) or None)``
+    (:func:`summarise_blocks`); each chunk's per-rotor ``res`` goes to ``on_block(lo, res)`` and
+    into ``out`` (rotors from ``start``), its rotors to ``progress``. Yields each chunk's summary
+    (None for ``simulate_blocks``). An error here (Ctrl-C in ``progress``) cancels what is queued."""
+    run = backend if backend is not None else LocalBackend(workers)
+    with closing(run.map_ordered(fn, jobs, overlap=overlap(task.threads))) as results:  # a LocalBackend made here keeps no pool
+        for result in results:
+            summary, block = result if isinstance(result[0], BlockSummary) else (None, result)
+            if block is not None:
+                lo, res = block
+                if on_block is not None:
+                    on_block(lo, res)
+                if out is not None:
+                    _store(out, lo - start, res)
+            if progress is not None:
+                progress(summary.n if summary is not None else len(next(iter(block[1].values()))[0]))
+            yield summary
+
+
 def monte_carlo(
     rig: Rig,
     scenario: Scenario,
@@ -78,70 +133,41 @@ def monte_carlo(
     *,
     samples: int,
     seed: int,
-    chunk_size: int = 4 * RNG_BLOCK,
-    workers: int = 1,
-    engine: str = "auto",
-    threads: int | None = None,
-    progress: Callable[[int], None] | None = None,
+    execution: ExecutionOptions | None = None,
     blocks: tuple[int, int] | None = None,
-    backend: Backend | None = None,
 ):
     """Monte Carlo over ``samples`` rotors in chunks of whole random blocks.
 
-    Memory is bounded by ``chunk_size`` (rounded up to whole random blocks) times
-    the number of chunks in flight (the workers, or two in one process whose kernel is
-    threaded: :func:`~.backends.overlap`), plus the per-rotor outputs. The numbers do not depend on
-    ``chunk_size``, ``workers`` or ``threads``. Returns ``{mode: {"max_gap": (M,),
-    "std_gap": (M,), "in_limits": (M,) bool}}``.
+    ``execution`` (:class:`~.execution.ExecutionOptions`) says how: the engine, the chunk size
+    (default 4 random blocks), the worker processes or the open ``backend`` (e.g. a Dask
+    cluster), the kernel threads and ``progress(rotors)`` after each chunk. Memory is bounded by
+    the chunk size (rounded up to whole random blocks) times the chunks in flight (the workers,
+    or two in one process whose kernel is threaded: :func:`~.backends.overlap`), plus the
+    per-rotor outputs. None of these changes the numbers; the results are stored in block order
+    whatever order the chunks finish in. Returns ``{mode: {"max_gap": (M,), "std_gap": (M,),
+    "in_limits": (M,) bool}}``.
 
-    With the numba engine and one process the compiled kernel spreads each chunk
-    over ``threads`` numba threads (default: all; see :func:`resolve_threads`);
-    worker processes (``workers > 1``) each run the single-threaded kernel.
+    With the numba engine and one process the compiled kernel spreads each chunk over
+    ``execution.threads`` numba threads (default: all; see :func:`~.engines.resolve_threads`); worker
+    processes each run the single-threaded kernel.
 
     ``blocks = (first, last)`` simulates only the rotors of random blocks ``[first, last)``
     of the ``samples``-rotor run (the same numbers as that slice of the whole run).
-
-    ``backend`` (:mod:`tolerance.simulation.backends`, e.g. a Dask cluster) runs the
-    chunks instead of ``workers`` local processes; the results are stored in block
-    order whatever order the chunks finish in, so the numbers do not depend on it.
     """
-    if samples < 1:
-        raise ValueError(f"samples must be ≥ 1; got {samples}")
-    if workers < 1:
-        raise ValueError(f"workers must be ≥ 1; got {workers}")
-    _, used = select_engine(options, engine, rig)  # fail early on a bad or unsupported engine
-    run = backend if backend is not None else LocalBackend(workers)
-    n_threads = run.kernel_threads(used, threads)
-    modes = tuple(modes)
+    execution = ExecutionOptions.of(execution)
+    backend = execution.backend
+    task = _block_task(rig, scenario, modes, comp, options, samples, seed, execution, backend)
     n_blocks = -(-samples // RNG_BLOCK)
     if blocks is not None and not 0 <= blocks[0] < blocks[1] <= n_blocks:
         raise ValueError(f"blocks must be a range within [0, {n_blocks}]; got {blocks}")
     start = 0 if blocks is None else blocks[0] * RNG_BLOCK
     size = samples - start if blocks is None else min(samples, blocks[1] * RNG_BLOCK) - start
-    out = {
-        m.name: {
-            "max_gap": np.empty(size),
-            "std_gap": np.empty(size),
-            "in_limits": np.empty(size, dtype=bool),
-        }
-        for m in modes
-    }
-    task = BlockTask(rig, scenario, modes, comp, options, seed, samples, engine, n_threads)
-    jobs = [(task, first, last) for first, last in chunk_ranges(samples, chunk_size, blocks)]
-
-    def store(lo, res):
-        lo -= start
-        for name, (mx, sd, ok) in res.items():
-            hi = lo + len(mx)
-            out[name]["max_gap"][lo:hi] = mx
-            out[name]["std_gap"][lo:hi] = sd
-            out[name]["in_limits"][lo:hi] = ok
-        if progress is not None:
-            progress(len(mx))
-
-    with closing(run.map_ordered(simulate_blocks, jobs, overlap=overlap(task.threads))) as results:  # in block order
-        for lo, res in results:
-            store(lo, res)
+    out = _arrays(task.modes, size)
+    chunk = execution.chunk_size or DEFAULT_CHUNK
+    jobs = [(task, first, last) for first, last in chunk_ranges(samples, chunk, blocks)]
+    for _ in _drive(task, simulate_blocks, jobs, backend, execution.workers, out=out, start=start,
+                    progress=execution.progress):
+        pass
     return out
 
 
@@ -225,61 +251,35 @@ def summarise_run(
     samples: int,
     seed: int,
     threshold: float,
-    chunk_size: int = 4 * RNG_BLOCK,
-    workers: int = 1,
-    engine: str = "auto",
-    threads: int | None = None,
-    progress: Callable[[int], None] | None = None,
+    execution: ExecutionOptions | None = None,
     on_block: Callable[[int, dict], None] | None = None,
     keep: bool | None = None,
-    backend: Backend | None = None,
     reread: Callable[[], Callable[[], Iterable[dict]] | None] | None = None,
 ) -> SummarisedRun:
     """The first pass of a streaming run: every chunk summarised where it is simulated, the
-    summaries merged as they arrive, in block order.
+    summaries merged as they arrive, in block order (``execution`` as for :func:`monte_carlo`).
 
     ``on_block(lo, res)`` receives each chunk's per-rotor results in rotor order (to write the
     samples file block by block). ``keep`` keeps the per-rotor arrays in memory: True, False, or
     None (default) for "if they take at most :data:`CACHE_BYTES`". Memory is bounded by the
     chunks in flight and the summaries, not by ``samples``, unless the arrays are kept. The
-    numbers do not depend on ``chunk_size``, ``workers``, ``threads`` or the ``backend``
-    (:mod:`tolerance.simulation.backends`, e.g. a Dask cluster), which runs both passes.
+    numbers do not depend on the chunk size, the workers, the threads or the backend, which
+    runs both passes.
 
     ``reread()``, called after the first pass when the arrays were not kept, may return a
     source of the per-rotor results ``on_block`` wrote (``SamplesWriter.read_back``): the
     second pass then reads them instead of simulating the blocks again (the same bits).
     """
-    if samples < 1:
-        raise ValueError(f"samples must be ≥ 1; got {samples}")
-    if workers < 1:
-        raise ValueError(f"workers must be ≥ 1; got {workers}")
-    _, used = select_engine(options, engine, rig)  # fail early on a bad or unsupported engine
-    n_threads = resolve_threads(used, workers, threads) if backend is None else backend.kernel_threads(used, threads)
-    modes = tuple(modes)
+    execution = ExecutionOptions.of(execution)
+    backend, workers = execution.backend, execution.workers
+    task = _block_task(rig, scenario, modes, comp, options, samples, seed, execution, backend)
     if keep is None:
-        keep = samples * len(modes) * CACHED_BYTES_PER_ROTOR_MODE <= CACHE_BYTES
-    task = BlockTask(rig, scenario, modes, comp, options, seed, samples, engine, n_threads)
-    ranges = tuple(chunk_ranges(samples, chunk_size))
+        keep = samples * len(task.modes) * CACHED_BYTES_PER_ROTOR_MODE <= CACHE_BYTES
+    ranges = tuple(chunk_ranges(samples, execution.chunk_size or DEFAULT_CHUNK))
     ship = keep or on_block is not None
     args = [(task, first, last, float(threshold), ship) for first, last in ranges]
-    out = {m.name: {"max_gap": np.empty(samples), "std_gap": np.empty(samples),
-                    "in_limits": np.empty(samples, dtype=bool)} for m in modes} if keep else None
-
-    def summaries():
-        for summary, block in _ordered(backend, workers, summarise_blocks, args, overlap(task.threads)):
-            if block is not None:
-                lo, res = block
-                if on_block is not None:
-                    on_block(lo, res)
-                if out is not None:
-                    for name, (mx, sd, ok) in res.items():
-                        hi = lo + len(mx)
-                        out[name]["max_gap"][lo:hi], out[name]["std_gap"][lo:hi] = mx, sd
-                        out[name]["in_limits"][lo:hi] = ok
-            if progress is not None:
-                progress(summary.n)
-            yield summary
-
-    merged = merge(summaries())
+    out = _arrays(task.modes, samples) if keep else None
+    merged = merge(_drive(task, summarise_blocks, args, backend, workers, out=out, on_block=on_block,
+                          progress=execution.progress))
     source = reread() if reread is not None and out is None else None
     return SummarisedRun(merged, out, task, ranges, workers, backend, source)

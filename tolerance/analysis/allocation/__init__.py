@@ -16,6 +16,7 @@ Modules (imports point down this list):
 * ``verify``: independent Monte Carlo verification (:func:`verify`);
 * ``baseline``: the uniform-scaling baseline (:func:`uniform_scaling`);
 * ``result``: the frozen :class:`AllocationResult`;
+* ``settings``: :class:`AllocationSettings`, the optimiser's and verification's settings;
 * ``allocate``: :func:`allocate`, :func:`tradeoff`.
 
 See ``docs/allocation.md``.
@@ -28,9 +29,10 @@ from .costs import Cost
 from .inputs import Input, Requirement
 from .montecarlo import crn_rate, crn_std
 from .result import AllocationResult
+from .settings import AllocationSettings
 from .verify import OutputCheck, Verification, verify
 
 __all__ = [
     "Cost", "Input", "Requirement", "allocate", "tradeoff", "uniform_scaling", "verify", "crn_rate", "crn_std",
-    "AllocationResult", "Baseline", "Verification", "OutputCheck", "AllocationError", "InfeasibleRequirementError",
+    "AllocationResult", "AllocationSettings", "Baseline", "Verification", "OutputCheck", "AllocationError", "InfeasibleRequirementError",
 ]

@@ -2,30 +2,26 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from ...errors import (
-    AllocationArgumentError,
-    AllocationError,
-    ClusterError,
-    InfeasibleRequirementError,
-)
+from ...errors import AllocationArgumentError, AllocationError, InfeasibleRequirementError
 from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES
-from ...simulation.backends import open_backend
+from ...simulation.execution import ExecutionOptions
 from .baseline import crn_baseline, linear_baseline
 from .inputs import check_requirement
 from .linear import linear_constraint, solve_linear
 from .model import linearise
-from .montecarlo import CHUNK, CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
+from .montecarlo import CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
 from .problem import build_problem
 from .result import AllocationResult
 from .sampling import resolve_seed, verification_seed
-from .values import not_a_number, real_number
+from .settings import AllocationSettings
+from .values import real_number
 from .verify import DEFAULT_VERIFY_SAMPLES, check_sendable, verify_tolerances, worker_model
 
 __all__ = ["allocate", "tradeoff"]
-
-ON_INFEASIBLE = ("raise", "return")
 
 
 def _per_input(A: np.ndarray, single: bool) -> tuple:
@@ -42,66 +38,52 @@ def _contributions(A: np.ndarray, sigma: np.ndarray, single: bool) -> tuple:
 
 
 def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = DEFAULT_SAMPLES, seed=None,
-             verify: bool = True, verify_samples: int = DEFAULT_VERIFY_SAMPLES, verify_seed=None,
-             chunk: int = CHUNK, baseline: bool = True, margin="auto", fixed=(), on_infeasible: str = "raise",
-             maxiter: int = 200, start: str = "rss", workers: int = 1, cluster=None, client=None,
-             backend=None) -> AllocationResult:
+             verify: bool = True, verify_samples: int = DEFAULT_VERIFY_SAMPLES,
+             settings: AllocationSettings | None = None,
+             execution: ExecutionOptions | None = None) -> AllocationResult:
     """Allocate the design tolerances of ``inputs`` at least cost so that ``model`` meets ``requirement``.
 
     ``method``: ``"rss"`` or ``"worst_case"`` (the model linearised at the nominals) or
     ``"monte_carlo"`` (optimisation on ``samples`` common random numbers, from the RSS
-    answer, at an internal target stricter than the requirement by ``margin``:
-    ``"auto"`` or a number). ``seed`` (None: a fresh one, recorded) makes the CRN draws;
-    the verification (``verify``; ``verify_samples`` fresh rows in blocks of ``chunk``)
-    uses ``verify_seed``, by default derived from ``seed``. ``baseline``: also compute the
-    cheapest uniform scaling. ``fixed``: input names to hold at their tolerances.
-    ``start``: where the Monte Carlo optimiser starts: ``"rss"`` (the RSS answer), ``"given"``
-    (the inputs' tolerances) or ``"upper"`` (the upper bounds, capped as the search is; for
-    models whose linearisation at the nominal says nothing, such as a gap with a kink at zero
-    error, and whose optimum leaves many tolerances at their upper bounds). ``on_infeasible``: ``"raise"`` an :class:`~tolerance.errors.InfeasibleRequirementError`
-    or ``"return"`` a result with ``feasible=False`` (tolerances at their lower bounds).
+    answer, at an internal target stricter than the requirement by ``settings.margin``).
+    ``seed`` (None: a fresh one, recorded) makes the CRN draws; the verification
+    (``verify``; ``verify_samples`` fresh rows) uses ``settings.verify_seed``, by default
+    derived from ``seed``. ``settings`` (:class:`~.settings.AllocationSettings`) holds the
+    rest: the optimiser's ``start``, ``margin`` and ``maxiter``, the ``baseline`` (the
+    cheapest uniform scaling, computed by default), ``on_infeasible`` (``"raise"`` an
+    :class:`~tolerance.errors.InfeasibleRequirementError` by default, or ``"return"`` a
+    result with ``feasible=False``), input names held ``fixed`` and the rows per model call.
 
-    Where the verification's model evaluations run (docs/cluster.md): ``workers`` local
-    processes, or a Dask cluster (``cluster``: ``"local[:N]"``, ``"tcp://HOST:PORT"``, a
-    scheduler file or a cluster object; ``client``: a ``distributed.Client``, left open),
-    or an open ``backend`` (:mod:`tolerance.simulation.backends`, left open). It is opened
-    before any work (an unreachable cluster is a :class:`~tolerance.errors.ClusterError`);
+    Where the verification's model evaluations run (docs/cluster.md): ``execution``
+    (:class:`~tolerance.simulation.execution.ExecutionOptions`): ``workers`` local processes,
+    a Dask cluster (``cluster`` or ``client``), or an open ``backend`` (left open); its other
+    fields do not apply (an :class:`~tolerance.errors.ArgumentError` if given). It is
+    opened before any work (an unreachable cluster is a :class:`~tolerance.errors.ClusterError`);
     the model must then be picklable (Dask: by cloudpickle); a model with a ``for_workers()``
     method has the workers evaluate what it returns (the rig model: its single-threaded
     kernel). The optimiser's CRN evaluations stay in this process. None of these changes a number.
     """
+    execution = ExecutionOptions.of(execution)
+    execution.refuse_unused(("engine", "threads", "chunk_size", "max_memory", "progress"),
+                            "allocate (the model is a function; settings.chunk sets its rows per call)")
+    settings = AllocationSettings.of(settings)
     req = check_requirement(requirement, method)
-    if start not in ("rss", "given", "upper"):
-        raise AllocationError(f'start must be "rss" (the RSS answer), "given" (the inputs\' tolerances) or "upper" '
-                              f"(the upper bounds); got {start!r}")
     if not callable(model):
         raise AllocationError(f"model must be callable (model(X) -> outputs); got {model!r}")
-    if on_infeasible not in ON_INFEASIBLE:
-        raise AllocationError(f"on_infeasible must be one of {', '.join(ON_INFEASIBLE)}; got {on_infeasible!r}")
     samples = CRN_SAMPLES.check("samples", samples, AllocationArgumentError)
     verify_samples = VERIFY_SAMPLES.check("verify_samples", verify_samples, AllocationArgumentError)
-    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1:
-        raise AllocationError(f"maxiter must be an integer >= 1; got {maxiter!r}")
-    if margin != "auto" and not_a_number(margin) is not None:
-        raise AllocationArgumentError("margin", margin, 'must be "auto" or a number ≥ 0')
-    problem = build_problem(inputs, fixed)
+    problem = build_problem(inputs, settings.fixed)
     seed = resolve_seed(seed)
-    vseed = verification_seed(seed) if verify_seed is None else resolve_seed(verify_seed)
-    if backend is not None:
-        if cluster is not None or client is not None or int(workers) != 1:
-            raise ClusterError("give either backend= or workers= / cluster= / client=, not both")
+    vseed = verification_seed(seed) if settings.verify_seed is None else resolve_seed(settings.verify_seed)
+    with execution.opened() as backend:  # reached before any work
         check_sendable(worker_model(model), backend if verify else None)
-        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
-                         margin, on_infeasible, maxiter, start, backend)
-    with open_backend(workers=workers, cluster=cluster, client=client) as opened:  # reached before any work
-        check_sendable(worker_model(model), opened if verify else None)
-        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline,
-                         margin, on_infeasible, maxiter, start, opened)
+        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, settings, backend)
 
 
-def _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, chunk, baseline, margin,
-              on_infeasible, maxiter, start, backend) -> AllocationResult:
+def _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, settings: AllocationSettings,
+              backend) -> AllocationResult:
     """:func:`allocate` of a built problem, its verification on ``backend``."""
+    chunk, start, margin = settings.chunk, settings.start, settings.margin
     lin = linearise(model, problem)
     notes: list[str] = []
     feasible, best, base = True, None, None
@@ -131,7 +113,7 @@ def _allocate(model, problem, req, method, samples, seed, verify, verify_samples
                     x_start = np.asarray(problem.var_start, dtype=float)
                     notes.append(f"started from the start tolerances (the RSS answer does not exist: {e})")
             target, how = crn_target(crn, problem.tolerances(x_start), margin, verify_samples)
-            sol = optimise_crn(crn, target, x_start, maxiter=maxiter)
+            sol = optimise_crn(crn, target, x_start, maxiter=settings.maxiter)
             x, solver, iterations = sol.x, "crn slsqp", sol.iterations
             evaluations += sol.evaluations
             m = sol.measure
@@ -139,12 +121,12 @@ def _allocate(model, problem, req, method, samples, seed, verify, verify_samples
             if sol.note:
                 notes.append(sol.note)
     except InfeasibleRequirementError as e:
-        if on_infeasible == "raise":
+        if settings.on_infeasible in (None, "raise"):
             raise
         x, solver, iterations = np.asarray(problem.lower, dtype=float), "none", 0
         feasible, best = False, e.best
         notes.append(str(e))
-    if baseline:
+    if settings.baseline:
         if method == "monte_carlo" and target is not None:
             base = crn_baseline(crn, target)
         elif method != "monte_carlo" and lc is not None:
@@ -173,23 +155,21 @@ def tradeoff(model, inputs, requirement, targets=(0.9, 0.95, 0.99), method: str 
     """One allocation per target (a rate, or std_max for a std requirement), same seed and draws.
 
     Returns a list of :class:`AllocationResult` in the order of ``targets``; an
-    infeasible target gives a result with ``feasible=False`` (unless
-    ``on_infeasible="raise"`` is passed). ``workers``, ``cluster`` and ``client`` (see
-    :func:`allocate`) are opened once for all the targets.
+    infeasible target gives a result with ``feasible=False`` (unless ``settings`` says
+    ``on_infeasible="raise"``). ``options`` are those of :func:`allocate`; its
+    ``execution`` (workers, cluster, client) is opened once for all the targets.
     """
-    options.setdefault("on_infeasible", "return")
+    settings = AllocationSettings.of(options.get("settings"))
+    if settings.on_infeasible is None:
+        options["settings"] = replace(settings, on_infeasible="return")
     options["seed"] = resolve_seed(options.get("seed"))
+    execution = ExecutionOptions.of(options.get("execution"))
     check_requirement(requirement, method)
     if isinstance(targets, (int, float, str, bytes)):
         targets = [targets]  # one target (a string is then refused as not a number)
     targets = TARGETS.check("targets", targets, AllocationArgumentError)
     for t in targets:
         real_number("targets", t)
-    where = {k: options.pop(k) for k in ("workers", "cluster", "client") if k in options}
-    if options.get("backend") is not None:
-        if where:
-            raise ClusterError("give either backend= or workers= / cluster= / client=, not both")
-        return [allocate(model, inputs, requirement.with_target(float(t)), method, **options) for t in targets]
-    with open_backend(**where) as backend:
-        options["backend"] = backend
+    with execution.opened() as backend:
+        options["execution"] = execution.on(backend)
         return [allocate(model, inputs, requirement.with_target(float(t)), method, **options) for t in targets]

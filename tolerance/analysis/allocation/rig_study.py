@@ -20,7 +20,6 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable
 from contextlib import closing
 from dataclasses import dataclass, field
 
@@ -28,9 +27,9 @@ import numpy as np
 
 from ...errors import AllocationError, ArgumentError, InfeasibleRequirementError, StudyFileError
 from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES, shown
-from ...simulation.backends import chunks_here, open_backend
 from ...simulation.blas import blas_threads, blas_threads_set
 from ...simulation.engines import resolve_engine, resolve_threads
+from ...simulation.execution import ExecutionOptions
 from ...simulation.memory import check_memory, design_bytes
 from ...study.spec import Study
 from ...study.study_file import load_study
@@ -41,6 +40,7 @@ from .montecarlo import crn_rate
 from .result import AllocationResult
 from .rig import RigModel, display_unit, linear_pose_surrogate, rig_model, rig_requirement
 from .sampling import verification_seed
+from .settings import AllocationSettings
 from .values import not_a_number
 from .verify import VERIFY_CHUNK, Verification, verify
 
@@ -236,10 +236,10 @@ def _contributions(surrogate, inputs, tolerances: np.ndarray, variables, radius:
 def _optimise(model: RigModel, inputs, requirement, *, optimiser: str, samples: int, seed: int, maxiter: int,
               method: str, baseline: bool, verify_samples: int):
     """The allocation on the surrogate (with its corrections) or on the engine."""
+    settings = AllocationSettings(maxiter=maxiter, start="upper", baseline=baseline, on_infeasible="return")
     if optimiser == "engine":
         res = allocate(model, inputs, requirement, method, samples=samples, seed=seed, verify=False,
-                       verify_samples=verify_samples, maxiter=maxiter, baseline=baseline, on_infeasible="return",
-                       start="upper")
+                       verify_samples=verify_samples, settings=settings)
         return res, (), None, 0.0
     t0 = time.perf_counter()
     surrogate = linear_pose_surrogate(model, inputs)
@@ -248,8 +248,7 @@ def _optimise(model: RigModel, inputs, requirement, *, optimiser: str, samples: 
     req, res, used = requirement, None, requirement  # used: the target that produced res
     for _ in range(CORRECTIONS + 1):
         r = allocate(surrogate, inputs, req, method, samples=samples, seed=seed, verify=False,
-                     verify_samples=verify_samples, maxiter=maxiter, baseline=baseline, on_infeasible="return",
-                     start="upper")
+                     verify_samples=verify_samples, settings=settings)
         if res is not None and not r.feasible:
             break  # a raised target out of reach: keep the last feasible allocation
         res, used = r, req
@@ -317,147 +316,203 @@ def _sizes(spec, samples, verify_samples, targets) -> tuple[int, int, tuple[floa
 
 def run_allocation(study, *, samples: int | None = None, seed: int | None = None, targets=None,
                    verify_samples: int | None = None, optimiser: str = "surrogate", tradeoff: bool = True,
-                   engine: str = "auto", progress: Callable[[str, int, int], None] | None = None,
-                   command: list[str] | None = None, max_memory: int | None = None,
-                   workers: int = 1, cluster=None, client=None) -> RigAllocation:
+                   command: list[str] | None = None, execution: ExecutionOptions | None = None) -> RigAllocation:
     """Allocate the tolerances of a study's ``[allocation]`` table (docs/allocation.md).
 
     ``samples`` (CRN rows), ``seed``, ``targets`` (the trade-off's target rates) and
     ``verify_samples`` override the table. ``optimiser`` is ``"surrogate"`` (default)
-    or ``"engine"``. ``progress(stage, advance, total)`` is called as the stages
-    (``allocation``, ``trade-off``) advance.
+    or ``"engine"``.
 
-    Where the Monte Carlo evaluations run (docs/cluster.md): ``workers`` local processes,
-    or a Dask cluster — ``cluster`` (``"local[:N]"``, ``"tcp://HOST:PORT"``,
-    ``"tls://HOST:PORT"``, a scheduler file or a cluster object) or ``client`` (a
-    ``distributed.Client``, left open). The backend is opened once, before any work (an
-    unreachable cluster is a :class:`~tolerance.errors.ClusterError`). Its jobs are the
-    trade-off points (one per mode and target) and, with more than one worker, the blocks
-    of the verifications of the allocation and of the baseline; the optimiser runs in this
-    process. None of this changes a number.
+    ``execution`` (:class:`~tolerance.simulation.execution.ExecutionOptions`): the ``engine``
+    of the docking model, ``max_memory``, ``progress(stage, advance, total)`` (called as the
+    allocations advance) and where the Monte Carlo evaluations run (docs/cluster.md):
+    ``workers`` local processes, or a Dask cluster (``cluster`` or ``client``), or an open
+    ``backend``. The backend is opened once, before any work (an unreachable cluster is a
+    :class:`~tolerance.errors.ClusterError`). Its jobs are the trade-off points (one per mode
+    and target) and, with more than one worker, the blocks of the verifications of the
+    allocation and of the baseline; the optimiser runs in this process, on the threaded
+    kernel. None of this changes a number.
     """
+    execution = ExecutionOptions.of(execution)
+    execution.refuse_unused(("threads", "chunk_size"), "an allocation")
     if optimiser not in ("surrogate", "engine"):
         raise ValueError(f'optimiser must be "surrogate" or "engine"; got {optimiser!r}')
     if not isinstance(study, Study):
         study = load_study(study)
-    model, inputs = rig_model(study, engine=engine)  # checks the [allocation] table
-    axial = study.options.gap == "axial"
-    if optimiser == "surrogate" and not axial:
+    model, inputs = rig_model(study, engine=execution.engine)  # checks the [allocation] table
+    if optimiser == "surrogate" and study.options.gap != "axial":
         raise StudyFileError(study.path or "<study>", "model.gap",
                              'the allocation surrogate needs the axial gap; got "distance" (use --optimiser engine)')
     spec = study.allocation
     clock = Clock()
     seed, seed_source = choose_seed(seed, spec.seed, "allocation", study.seed)
     samples, verify_samples, targets = _sizes(spec, samples, verify_samples, targets)
-    # this process: the CRN design and a verification block; worker processes of this machine (--workers,
-    # local:N): a block, or a trade-off point's CRN design and block, each, and the verification's
-    # outputs, which may wait in full until their turn
-    m, d = len(spec.modes), len(inputs)
-    need = design_bytes(samples, d, 2 * m) + design_bytes(min(verify_samples, VERIFY_CHUNK), d, m)
-    here = chunks_here(workers=workers, cluster=cluster, client=client)
-    if here > 1:
-        per_job = max(design_bytes(min(verify_samples, VERIFY_CHUNK), d, m),
-                      design_bytes(samples, d, 2) + design_bytes(min(verify_samples, VERIFY_CHUNK), d, 1))
-        need += here * per_job + verify_samples * m * 8
-    check_memory(need, what=f"an allocation on {samples:,} CRN dockings of {d} inputs", limit=max_memory,
-                 options="use fewer CRN dockings (--samples)" + (" or fewer workers" if here > 1 else ""))
+    _check_memory(spec, len(inputs), samples, verify_samples, execution)
     requirement = rig_requirement(study)
-    vseed = verification_seed(seed)
-    tradeoff_samples = max(TRADEOFF_VERIFY_MIN, verify_samples // 4)
-    checks = [(spec.target, verify_samples, "allocation.target")]
-    if tradeoff:
-        checks += [(t, tradeoff_samples, "allocation.tradeoff_targets") for t in targets]
-    for rate, n_verify, field_name in checks:  # before any work: can these sizes show these rates at all?
-        try:
-            crn_rate_target(float(rate), samples, n_verify, spec.confidence)
-        except AllocationError as exc:
-            raise StudyFileError(study.path or "<study>", field_name,
-                                 f"{rate:g} cannot be shown with {samples:,} CRN and {n_verify:,} verification "
-                                 f"dockings ({exc}); raise --samples / --verify-samples or lower it") from None
-    timing = {}
-    n_steps = 1 + (len(targets) * len(spec.tradeoff_modes) if tradeoff else 0)
-    used_engine = resolve_engine(study.options, engine, study.rig)
+    sizes = _Sizes(samples, verify_samples, max(TRADEOFF_VERIFY_MIN, verify_samples // 4), verification_seed(seed))
+    _check_shown(study, sizes, targets if tradeoff else ())
+    used_engine = resolve_engine(study.options, execution.engine, study.rig)
     threads = resolve_threads(used_engine)  # this process: the threaded kernel
-
+    n_steps = 1 + (len(targets) * len(spec.tradeoff_modes) if tradeoff else 0)
+    progress = execution.progress
     # spawn: this process runs the threaded (OpenMP) kernel before the jobs, and a fork after that is not safe
-    with open_backend(workers=workers, cluster=cluster, client=client, mp_context="spawn") as backend:
+    with execution.opened(mp_context="spawn") as backend:
         job_threads = backend.kernel_threads(used_engine)  # a job's: 1 in a worker, else this process's
         backend_info = backend.describe()
-        t0 = clock.elapsed()
-        try:
-            res, corrections, surrogate, build = _optimise(model, inputs, requirement, optimiser=optimiser,
-                                                           samples=samples, seed=seed, maxiter=spec.maxiter,
-                                                           method=spec.method, baseline=True,
-                                                           verify_samples=verify_samples)
-        except InfeasibleRequirementError:
-            raise
-        except AllocationError as exc:
-            raise AllocationError(f"{study.path or '<study>'}: [allocation]: {exc}") from None
-        if not res.feasible:
-            best = res.best_reachable
-            raise InfeasibleRequirementError(
-                f"{study.path or '<study>'}: allocation.target: {spec.target:g} cannot be reached within the bounds: with "
-                f"every design tolerance at its lower bound the qualified rate in {', '.join(spec.modes)} is at best "
-                f"{best:.6g} on {samples:,} CRN dockings (loosen the lower bounds, or lower the target)",
-                measure="rate", best=float(best), limit=spec.target)
-        timing["surrogate"] = round(build, 3)
-        timing["optimiser"] = round(clock.elapsed() - t0 - build, 3)
-        t1 = clock.elapsed()
-        # with more than one worker, in blocks there (on model.for_workers(), the single-threaded kernel)
-        ver = verify(model, inputs, requirement, res.tolerances, samples=verify_samples, seed=vseed, backend=backend)
-        base_ver = None
-        if res.baseline is not None and res.baseline.feasible:
-            base_ver = verify(model, inputs, requirement, res.baseline.tolerances, samples=verify_samples, seed=vseed,
-                              backend=backend)
-        timing["verification"] = round(clock.elapsed() - t1, 3)
+        main = _allocation(study, model, inputs, requirement, sizes, seed, optimiser, backend, clock)
         if progress is not None:
             progress("allocations", 1, n_steps)
-
-        variables = []
-        start = np.array([i.tolerance for i in inputs])
-        alloc = np.array([res.tolerances[i.name] for i in inputs])
-        for name, idx in _variables(inputs):
-            q = model.slots[idx[0]].quantity
-            c0 = sum(inputs[i].cost(start[i]) for i in idx if inputs[i].cost is not None)
-            c1 = sum(inputs[i].cost(alloc[i]) for i in idx if inputs[i].cost is not None)
-            costs = [inputs[i].cost for i in idx if inputs[i].cost is not None]
-            per = "" if len(costs) <= 1 else f" per member (×{len(costs)})"
-            variables.append((name, q, float(start[idx[0]]), float(alloc[idx[0]]), tuple(inputs[idx[0]].bounds),
-                              float(c0), float(c1), tuple(inputs[i].name for i in idx),
-                              (describe_cost(costs[0], q) + per) if costs else "—"))
-        contrib = {}
-        if axial:  # the contributions come from the linear pose errors of the axial gap
-            if surrogate is None:
-                surrogate = linear_pose_surrogate(model, inputs)
-            radius = float(study.scenario.circle.radius)
-            contrib = dict(zip(spec.modes, _contributions(surrogate, inputs, alloc, _variables(inputs), radius),
-                               strict=True))
-
-        points = []
+        variables = _variable_rows(model, inputs, main.result)
+        contrib = _contribution_shares(study, model, inputs, main) if study.options.gap == "axial" else {}
         t2 = clock.elapsed()
         import scipy.optimize  # noqa: F401 - SciPy's OpenBLAS is loaded (it is, after the optimiser)
 
         blas = blas_threads()  # the trade-off's jobs optimise on as many OpenBLAS threads as this process
-        if tradeoff:  # one job per mode and target (the study, the same object in every job, travels once)
-            jobs = [(study, mode, float(target), optimiser, samples, seed, vseed, tradeoff_samples, engine,
-                     job_threads, blas) for mode in spec.tradeoff_modes for target in targets]
-            with closing(backend.map_ordered(tradeoff_point, jobs)) as done:
-                for point in done:  # in job order
-                    points.append(point)
-                    if progress is not None:
-                        progress("allocations", 1, n_steps)
-        timing["tradeoff"] = round(clock.elapsed() - t2, 3)
-        timing["total"] = round(clock.elapsed(), 3)
+        jobs = [(study, mode, float(target), optimiser, samples, seed, sizes.vseed, sizes.tradeoff_verify,
+                 execution.engine, job_threads, blas) for mode in spec.tradeoff_modes for target in targets] \
+            if tradeoff else []
+        points = _tradeoff_points(backend, jobs, progress, n_steps)
+        main.timing["tradeoff"] = round(clock.elapsed() - t2, 3)
+        main.timing["total"] = round(clock.elapsed(), 3)
     prov = provenance(study, clock, command=command,
                       rig_file=os.path.normpath(study.rig.source) if study.rig.source else None,
                       rig_sha256=study.rig.sha256, seed=seed, seed_source=seed_source,
-                      verification_seed=vseed, crn_samples=samples, verify_samples=verify_samples,
-                      tradeoff_verify_samples=tradeoff_samples if tradeoff else None, workers=workers,
-                      optimiser=optimiser, engine=engine, threads=threads, job_threads=job_threads,
-                      blas_threads=blas, backend=backend_info)
+                      verification_seed=sizes.vseed, crn_samples=samples, verify_samples=verify_samples,
+                      tradeoff_verify_samples=sizes.tradeoff_verify if tradeoff else None,
+                      workers=execution.workers, optimiser=optimiser, engine=execution.engine, threads=threads,
+                      job_threads=job_threads, blas_threads=blas, backend=backend_info)
     return RigAllocation(
-        study=study, modes=tuple(spec.modes), target=spec.target, result=res, verification=ver,
-        baseline_verification=base_ver, tradeoff=tuple(points), variables=tuple(variables),
-        contributions=contrib, corrections=corrections, optimiser=optimiser, seed=int(seed),
-        seed_source=seed_source, timing=timing, provenance=prov,
+        study=study, modes=tuple(spec.modes), target=spec.target, result=main.result, verification=main.verification,
+        baseline_verification=main.baseline_verification, tradeoff=tuple(points), variables=tuple(variables),
+        contributions=contrib, corrections=main.corrections, optimiser=optimiser, seed=int(seed),
+        seed_source=seed_source, timing=main.timing, provenance=prov,
     )
+
+
+@dataclass(frozen=True)
+class _Sizes:
+    """The dockings of an allocation run: CRN rows, verification rows (of the allocation and of
+    a trade-off point) and the verification seed."""
+
+    crn: int
+    verify: int
+    tradeoff_verify: int
+    vseed: int
+
+
+def _check_memory(spec, d: int, samples: int, verify_samples: int, execution: ExecutionOptions) -> None:
+    """Refuse an allocation that would need more memory than ``execution.max_memory``, before any work.
+
+    This process: the CRN design and a verification block; worker processes of this machine
+    (--workers, local:N): a block, or a trade-off point's CRN design and block, each, and the
+    verification's outputs, which may wait in full until their turn."""
+    m = len(spec.modes)
+    block = design_bytes(min(verify_samples, VERIFY_CHUNK), d, m)
+    need = design_bytes(samples, d, 2 * m) + block
+    here = execution.chunks_here()
+    if here > 1:
+        per_job = max(block, design_bytes(samples, d, 2) + design_bytes(min(verify_samples, VERIFY_CHUNK), d, 1))
+        need += here * per_job + verify_samples * m * 8
+    check_memory(need, what=f"an allocation on {samples:,} CRN dockings of {d} inputs", limit=execution.max_memory,
+                 options="use fewer CRN dockings (--samples)" + (" or fewer workers" if here > 1 else ""))
+
+
+def _check_shown(study: Study, sizes: _Sizes, targets) -> None:
+    """Before any work: can these sizes show the target rate, and each trade-off target, at all?"""
+    spec = study.allocation
+    checks = [(spec.target, sizes.verify, "allocation.target")]
+    checks += [(t, sizes.tradeoff_verify, "allocation.tradeoff_targets") for t in targets]
+    for rate, n_verify, field_name in checks:
+        try:
+            crn_rate_target(float(rate), sizes.crn, n_verify, spec.confidence)
+        except AllocationError as exc:
+            raise StudyFileError(study.path or "<study>", field_name,
+                                 f"{rate:g} cannot be shown with {sizes.crn:,} CRN and {n_verify:,} verification "
+                                 f"dockings ({exc}); raise --samples / --verify-samples or lower it") from None
+
+
+@dataclass
+class _Main:
+    """The main allocation of a run and its verifications."""
+
+    result: AllocationResult
+    corrections: tuple
+    surrogate: object
+    verification: Verification
+    baseline_verification: Verification | None
+    timing: dict
+
+
+def _allocation(study: Study, model: RigModel, inputs, requirement, sizes: _Sizes, seed: int, optimiser: str,
+                backend, clock: Clock) -> _Main:
+    """The allocation at the table's target, on the optimiser, then verified on fresh dockings
+    (with more than one worker, in blocks on ``backend``: model.for_workers(), the single-threaded
+    kernel), and its baseline verified too."""
+    spec = study.allocation
+    t0 = clock.elapsed()
+    try:
+        res, corrections, surrogate, build = _optimise(model, inputs, requirement, optimiser=optimiser,
+                                                       samples=sizes.crn, seed=seed, maxiter=spec.maxiter,
+                                                       method=spec.method, baseline=True,
+                                                       verify_samples=sizes.verify)
+    except InfeasibleRequirementError:
+        raise
+    except AllocationError as exc:
+        raise AllocationError(f"{study.path or '<study>'}: [allocation]: {exc}") from None
+    if not res.feasible:
+        raise InfeasibleRequirementError(
+            f"{study.path or '<study>'}: allocation.target: {spec.target:g} cannot be reached within the bounds: with "
+            f"every design tolerance at its lower bound the qualified rate in {', '.join(spec.modes)} is at best "
+            f"{res.best_reachable:.6g} on {sizes.crn:,} CRN dockings (loosen the lower bounds, or lower the target)",
+            measure="rate", best=float(res.best_reachable), limit=spec.target)
+    timing = {"surrogate": round(build, 3), "optimiser": round(clock.elapsed() - t0 - build, 3)}
+    t1 = clock.elapsed()
+    ver = verify(model, inputs, requirement, res.tolerances, samples=sizes.verify, seed=sizes.vseed, backend=backend)
+    base_ver = None
+    if res.baseline is not None and res.baseline.feasible:
+        base_ver = verify(model, inputs, requirement, res.baseline.tolerances, samples=sizes.verify,
+                          seed=sizes.vseed, backend=backend)
+    timing["verification"] = round(clock.elapsed() - t1, 3)
+    return _Main(res, tuple(corrections), surrogate, ver, base_ver, timing)
+
+
+def _variable_rows(model: RigModel, inputs, res: AllocationResult) -> list[tuple]:
+    """Per design variable: (name, quantity, start, allocated, bounds, cost at start, cost
+    allocated, inputs, cost model)."""
+    rows = []
+    start = np.array([i.tolerance for i in inputs])
+    alloc = np.array([res.tolerances[i.name] for i in inputs])
+    for name, idx in _variables(inputs):
+        q = model.slots[idx[0]].quantity
+        c0 = sum(inputs[i].cost(start[i]) for i in idx if inputs[i].cost is not None)
+        c1 = sum(inputs[i].cost(alloc[i]) for i in idx if inputs[i].cost is not None)
+        costs = [inputs[i].cost for i in idx if inputs[i].cost is not None]
+        per = "" if len(costs) <= 1 else f" per member (×{len(costs)})"
+        rows.append((name, q, float(start[idx[0]]), float(alloc[idx[0]]), tuple(inputs[idx[0]].bounds),
+                     float(c0), float(c1), tuple(inputs[i].name for i in idx),
+                     (describe_cost(costs[0], q) + per) if costs else "—"))
+    return rows
+
+
+def _contribution_shares(study: Study, model: RigModel, inputs, main: _Main) -> dict:
+    """Per mode, each design variable's share of the gap variance at the allocation, from the
+    linear pose errors of the axial gap."""
+    surrogate = main.surrogate if main.surrogate is not None else linear_pose_surrogate(model, inputs)
+    alloc = np.array([main.result.tolerances[i.name] for i in inputs])
+    radius = float(study.scenario.circle.radius)
+    return dict(zip(study.allocation.modes, _contributions(surrogate, inputs, alloc, _variables(inputs), radius),
+                    strict=True))
+
+
+def _tradeoff_points(backend, jobs: list, progress, n_steps: int) -> list[TradeoffPoint]:
+    """The trade-off points, one job per mode and target on ``backend`` (the study, the same
+    object in every job, travels once), in job order."""
+    points = []
+    if not jobs:
+        return points
+    with closing(backend.map_ordered(tradeoff_point, jobs)) as done:
+        for point in done:  # in job order
+            points.append(point)
+            if progress is not None:
+                progress("allocations", 1, n_steps)
+    return points

@@ -22,13 +22,12 @@ the rig file's value, and the compensator knows only the rig file's values.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from contextlib import closing
 
 import numpy as np
 
-from ...simulation.backends import open_backend
 from ...simulation.engines import engine_loader, resolve_engine
+from ...simulation.execution import ExecutionOptions
 from ...simulation.memory import check_memory, design_bytes
 from ..provenance import Clock, provenance
 from .design import SensitivitySetup, draw_rows, salib_seed, sample, setup
@@ -50,10 +49,8 @@ def analyse(method: str, *args):
 
 
 def run_sensitivity(
-    study, *, method: str | None = None, samples: int | None = None, seed: int | None = None,
-    workers: int = 1, progress: Callable[[str, int, int], None] | None = None, model=None,
-    command: list[str] | None = None, max_memory: int | None = None, cluster=None, client=None,
-    engine: str = "auto", threads: int | None = None,
+    study, *, method: str | None = None, samples: int | None = None, seed: int | None = None, model=None,
+    command: list[str] | None = None, execution: ExecutionOptions | None = None,
 ) -> SensitivityResult:
     """Run a Sobol or Morris sensitivity study; returns a :class:`SensitivityResult`.
 
@@ -61,31 +58,32 @@ def run_sensitivity(
     :class:`SensitivitySetup` from :func:`setup` (then the overrides are ignored).
     ``model(X) -> {mode: {output: (N,)}}`` replaces the docking model (for checks
     against functions with known indices, e.g. Ishigami); the default is
-    :func:`evaluate`. ``progress(stage, advance, total)`` is called as design rows are
-    docked (stage ``"model"``, after each job) and as outputs are analysed (stage
-    ``"analysis"``).
+    :func:`evaluate`.
 
-    Where the work runs, as for :func:`~tolerance.analysis.accuracy.run_study`: ``workers``
-    local processes (default: this process), or ``cluster`` (``"local"``, ``"local:N"``,
-    ``"tcp://HOST:PORT"``, ``"tls://HOST:PORT"``, a scheduler file or a cluster object) or
-    ``client`` (a ``distributed.Client``, left open) for a Dask cluster; ``workers`` and
-    ``cluster`` exclude each other (:class:`~tolerance.errors.ClusterError`, before any work).
-    Both the design's rows and the SALib analyses run there. ``engine`` (``auto``, ``numpy``,
+    ``execution`` (:class:`~tolerance.simulation.execution.ExecutionOptions`) says where and
+    how the work runs, as for :func:`~tolerance.analysis.accuracy.run_study`: ``workers``
+    local processes (default: this process), or a Dask cluster (``cluster`` or ``client``);
+    both the design's rows and the SALib analyses run there. ``engine`` (``auto``, ``numpy``,
     ``numba``) docks the rows; ``threads`` are the compiled kernel's threads in a single local
-    process (worker processes and Dask tasks run one). None of these change the numbers, but
-    the engine, whose gaps differ from the NumPy engine's by ≲1e-13 mm (methods §6.5).
+    process (worker processes and Dask tasks run one); ``max_memory`` bounds the design;
+    ``progress(stage, advance, total)`` is called as design rows are docked (stage ``"model"``,
+    after each job) and as outputs are analysed (stage ``"analysis"``). None of these change the
+    numbers, but the engine, whose gaps differ from the NumPy engine's by ≲1e-13 mm (methods §6.5).
     """
+    execution = ExecutionOptions.of(execution)
+    execution.refuse_unused(("chunk_size",), "a sensitivity study (each job docks a part of the design)")
     su = study if isinstance(study, SensitivitySetup) else setup(study, method=method, samples=samples, seed=seed)
-    used_engine = resolve_engine(su.study.options, engine, su.study.rig) if model is None else None
+    used_engine = resolve_engine(su.study.options, execution.engine, su.study.rig) if model is None else None
     check_memory(design_bytes(su.rows, len(su.inputs), len(su.modes) * len(su.outputs)),
-                 what=f"a {su.method} design of {su.rows:,} rows", limit=max_memory,
+                 what=f"a {su.method} design of {su.rows:,} rows", limit=execution.max_memory,
                  options="use a smaller design (--samples) or fewer modes and outputs")
     clock = Clock()
-    with open_backend(workers=workers, cluster=cluster, client=client) as backend:  # reached before any work
-        used_threads = backend.kernel_threads(used_engine or "numpy", threads)
+    with execution.opened() as backend:  # reached before any work
+        used_threads = backend.kernel_threads(used_engine or "numpy", execution.threads)
         backend_info = backend.describe()
         t_open = clock.elapsed()
-        indices, lin, Y, timing = _run(su, backend, model, engine, used_threads, progress, clock, t_open)
+        indices, lin, Y, timing = _run(su, backend, model, execution.engine, used_threads, execution.progress,
+                                       clock, t_open)
     timing["total"] = round(clock.elapsed(), 4)
     prov = provenance(
         su.study, clock, command=command, versions=("SALib",),
@@ -99,7 +97,7 @@ def run_sensitivity(
         analyzer=f"SALib.analyze.{su.method}.analyze(num_resamples={su.bootstrap}, conf_level={su.confidence})",
         engine=used_engine,  # None: the rows went to a model function, not to an engine
         engine_loader=engine_loader(used_engine),
-        workers=workers,
+        workers=execution.workers,
         threads=used_threads,
         backend=backend_info,
     )

@@ -18,12 +18,12 @@ table; each gives a pass/fail verdict with its numbers.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from ...errors import ArgumentError, DataFileError, StudyFileError
+from ...simulation.execution import ExecutionOptions
 from ...study.measurements import Measurements, load_measurements
 from ...study.spec import Study
 from ...study.study_file import load_study
@@ -37,16 +37,19 @@ __all__ = ["run_validation", "check_same_model"]
 
 
 def run_validation(study, measurements, *, simulation: Simulation | None = None, samples: int | None = None,
-                   seed: int | None = None, progress: Callable[[int], None] | None = None,
-                   command: list[str] | None = None, max_memory: int | None = None) -> ValidationResult:
+                   seed: int | None = None, command: list[str] | None = None,
+                   execution: ExecutionOptions | None = None) -> ValidationResult:
     """Validate a study's simulation against measured dockings.
 
     ``study`` is a study (path or object); ``measurements`` a measurement file or
     loaded :class:`~tolerance.study.measurements.Measurements`. ``simulation`` is
     the simulated side of the same study — ``Simulation.from_folder(load_run(dir))``
     for a results folder of ``tolerance run``; if omitted, the study's Monte Carlo is
-    run now (``samples``/``seed`` override it; ``progress(n)`` follows its rotors).
+    run now (``samples``/``seed`` override it), as ``run_study`` runs it with ``execution``
+    (:class:`~tolerance.simulation.execution.ExecutionOptions`: its ``progress(n)`` follows
+    the rotors, ``max_memory`` bounds it).
     """
+    execution = ExecutionOptions.of(execution)
     clock = Clock()
     if isinstance(study, (str, Path)):
         study = load_study(study)
@@ -62,8 +65,8 @@ def run_validation(study, measurements, *, simulation: Simulation | None = None,
         check_same_model(simulation, study)
         sim = simulation
     else:
-        sim = Simulation.from_result(run_study(study, samples=samples, seed=seed, progress=progress,
-                                               max_memory=max_memory, keep_samples=True))
+        sim = Simulation.from_result(run_study(study, samples=samples, seed=seed, execution=execution,
+                                               keep_samples=True))
     ref = study.validation.reference_group
     if ref not in sim.results["modes"] and "decline" in study.validation.criteria:
         raise StudyFileError(where, "validation.reference_group",
