@@ -108,8 +108,30 @@ def test_usage_errors_exit_2(argv, capsys):
 
 
 def test_python_dash_m(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "tolerance", "--version"], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.startswith("tolerance ")
+    for module in ("tolerance", "tolerance.cli"):  # the benchmarks run `python -m tolerance.cli run …`
+        out = subprocess.run([sys.executable, "-m", module, "--version"], capture_output=True, text=True)
+        assert out.returncode == 0 and out.stdout.startswith("tolerance "), module
+
+
+def test_the_command_line_is_a_package_of_one_module_per_command():
+    """tolerance.cli:main (the console script of pyproject.toml) and a module per command, each
+    registering its parser and what it does, in the order `tolerance --help` lists them."""
+    import importlib
+    import tomllib
+
+    from tolerance.cli import parser
+
+    script = tomllib.loads((STUDY_FILE.parents[1] / "pyproject.toml").read_text())["project"]["scripts"]["tolerance"]
+    module, name = script.split(":")
+    assert getattr(importlib.import_module(module), name) is main
+    assert [m.__name__.rsplit(".", 1)[1] for m in parser.COMMANDS] == ["run", "sensitivity", "validate", "allocate",
+                                                                       "diff", "report"]
+    for m in parser.COMMANDS:
+        assert callable(m.register) and callable(m.execute)
+    for m in parser.COMMANDS:
+        name = m.__name__.rsplit(".", 1)[1]
+        argv = {"validate": ["s", "--measurements", "m"], "diff": ["a", "b"]}.get(name, ["s"])
+        assert parser.build_parser().parse_args([name, *argv]).func is m.execute
 
 
 def test_csv_samples_and_frame(tmp_path):

@@ -438,7 +438,7 @@ def test_interrupt_cancels_the_tasks(client, monkeypatch, tmp_path):
 def test_ctrl_c_in_the_cli_leaves_no_folder(client, tmp_path, monkeypatch, capsys):
     import functools
 
-    from tolerance import cli
+    from tolerance.cli import progress
 
     marks = tmp_path / "marks"
     marks.mkdir()
@@ -447,7 +447,7 @@ def test_ctrl_c_in_the_cli_leaves_no_folder(client, tmp_path, monkeypatch, capsy
     def interrupt(self, n):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli._Bars, "rotors", interrupt)
+    monkeypatch.setattr(progress.Bars, "rotors", interrupt)
     out = tmp_path / "run"
     try:
         rc = main(["run", str(STUDY), "-o", str(out), "--samples", str(40 * RNG_BLOCK), "--chunk-size",

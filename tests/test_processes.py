@@ -261,7 +261,7 @@ def test_a_signal_while_a_local_cluster_starts_closes_it_quietly(tmp_path, how):
 
 
 def _signal_on_first_rotors(monkeypatch, how):
-    from tolerance import cli
+    from tolerance.cli import progress
 
     sent = []
 
@@ -270,7 +270,7 @@ def _signal_on_first_rotors(monkeypatch, how):
             sent.append(how)
             os.kill(os.getpid(), how)
 
-    monkeypatch.setattr(cli._Bars, "rotors", rotors)
+    monkeypatch.setattr(progress.Bars, "rotors", rotors)
     return sent
 
 

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from tolerance.cli import main
-from tolerance.errors import StudyFileError
+from tolerance.errors import StudyFileError, ToleranceError
 from tolerance.simulation.execution import ExecutionOptions
 from tolerance.study.overrides import flatten, parse_override
 from tolerance.study.study_file import load_study
@@ -144,6 +144,25 @@ def test_set_of_a_value_the_sensitivity_design_draws_is_refused(tmp_path, capsys
                  "--set", "rig.links.Z.static_errors.da_mm=5.0"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Z.da is an input of the sensitivity design" in err and not out.exists()
+    # the same value by the link's index (the regex of before expected "links.[0]" and let it through)
+    assert main(["sensitivity", str(sens), "-o", str(out), "--samples", "16", "--no-report", "-q",
+                 "--set", "rig.links[0].static_errors.da_mm=5.0"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "link1.da is an input of the sensitivity design" in err and not out.exists()
+
+
+def test_the_rig_parameters_an_override_sets_are_named_as_the_design_names_its_inputs():
+    """study/overrides.py: a static error by joint or by index, a drive's precision; nothing else."""
+    from tolerance.study.overrides import parse_override, refuse_drawn_overrides, rig_parameters
+
+    assert rig_parameters(parse_override("rig.links.Z.static_errors.da_mm=0.02")) == {"Z.da"}
+    assert rig_parameters(parse_override("rig.links[0].static_errors.dtheta_deg=0.01")) == {"link1.dtheta"}
+    assert rig_parameters(parse_override("rig.drives.alpha.precision_arcsec=5")) == {"alpha"}
+    for other in ("rig.links.Z.a_mm=1", "rig.drive_model.precision_sigmas=3", "compensation.kappa=0.8"):
+        assert rig_parameters(parse_override(other)) == set(), other
+    refuse_drawn_overrides(["rig.links.X.static_errors.da_mm=0.1"], {"Z.da", "alpha"})  # not drawn: kept
+    with pytest.raises(ToleranceError, match=r"^--set rig\.drives\.alpha\.precision_arcsec=5: alpha is an input"):
+        refuse_drawn_overrides(["rig.drives.alpha.precision_arcsec=5"], {"Z.da", "alpha"})
 
 
 @pytest.mark.parametrize("argv", [["--set", "compensation.kappa", "0.9"], ["--set", "kappa"],

@@ -14,7 +14,8 @@ schema checks them exactly as it checks a file; an error on an overridden value 
 the override as its caller wrote it (:func:`attribute`): ``--set KEY=VALUE`` on the command
 line, ``overrides item "KEY=VALUE"`` from Python. This module also flattens a document into the
 same dotted keys (:func:`flatten`), so that a list of changes can be pasted back as
-``--set`` options.
+``--set`` options, and names the rig parameters a key sets (:func:`rig_parameters`), so that a
+sensitivity study refuses an override of a value its design draws (:func:`refuse_drawn_overrides`).
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ import re
 import tomllib
 from dataclasses import dataclass
 
-from ..errors import StudyFileError
+from ..errors import StudyFileError, ToleranceError
 from .schema import HUGE_NUMBER_TEXT, huge_integer, printable
 
 __all__ = ["Override", "parse_override", "parse_overrides", "apply_overrides", "attribute", "flatten",
-           "label_of", "attribute_to_overrides", "RIG_PREFIX", "SET_OPTION"]
+           "label_of", "attribute_to_overrides", "rig_parameters", "refuse_drawn_overrides", "RIG_PREFIX", "SET_OPTION"]
 
 #: Keys under this prefix address the rig file the study names.
 RIG_PREFIX = "rig"
@@ -258,3 +259,35 @@ def flatten(doc: dict, prefix: str = "") -> dict:
 
     walk(doc, "")
     return {prefix + k: v for k, v in out.items()}
+
+
+#: A rig override of a link's static error (``links.Z.static_errors.da_mm``, ``links[0].static_errors.da_mm``)
+#: and of a drive's precision (``drives.alpha.precision_arcsec``), by the field path of :attr:`Override.field`.
+_STATIC_ERROR = re.compile(r"links(?:\.(\w+)|\[(\d+)\])\.static_errors\.(\w+?)_[a-z]+")
+_DRIVE_PRECISION = re.compile(r"drives\.(\w+)\.precision_[a-z]+")
+
+
+def rig_parameters(override: Override) -> set[str]:
+    """The rig parameters an override of the rig sets, as a sensitivity design names its inputs:
+    ``{"Z.da"}`` for ``rig.links.Z.static_errors.da_mm``, ``{"link1.da"}`` for ``rig.links[0]…``,
+    ``{"alpha"}`` for a drive's precision; empty for any other key."""
+    if override.file != RIG_PREFIX:
+        return set()
+    m = _STATIC_ERROR.fullmatch(override.field)
+    if m:
+        joint, index, param = m.groups()
+        return {f"{joint}.{param}"} if joint is not None else {f"link{int(index) + 1}.{param}"}
+    d = _DRIVE_PRECISION.fullmatch(override.field)
+    return {d.group(1)} if d else set()
+
+
+def refuse_drawn_overrides(texts, drawn: set[str]) -> None:
+    """A ``--set rig.…`` of a value that a sensitivity design draws (one of the ``drawn`` input
+    names: a listed static error, a listed drive's precision) would change nothing: refused,
+    rather than recorded as a change that did not act."""
+    for o in parse_overrides(texts):
+        hit = rig_parameters(o) & drawn
+        if hit:
+            raise ToleranceError(f"--set {o.text}: {next(iter(hit))} is an input of the sensitivity design, "
+                                 "drawn from its [[sensitivity.inputs]] tolerance, so the rig's value is not used; "
+                                 "change its tolerance with --set sensitivity.inputs[…].tolerance_… instead")
