@@ -4,11 +4,11 @@ Every size that sets how much work, memory or report layout a command takes has 
 here: K of a mode ``II-K``, the rotors of a run, the CRN and verification dockings of an
 allocation, the targets of a trade-off, the modes of a list, the worker processes, kernel
 threads and rotors per chunk a run may ask for, the length of the free text a report prints
-and the size of a TOML file. The study and rig schemas (:mod:`tolerance.study`),
-the command line's argument types (:mod:`tolerance.cli`) and the Python functions
+and the size of a TOML file. The study and rig schemas (:mod:`tolerance.study`), the command
+line's argument types (:mod:`tolerance.cli.arguments`) and the Python functions
 (:func:`~tolerance.model.compensation.parse_mode`, ``run_study``, ``allocate``, ``tradeoff``,
-``verify``, ``run_allocation``) all check them with the rules below, so that a value out of
-range reads the same whichever way it came::
+``verify``, ``run_allocation``, ``ExecutionOptions``) all check them with the rules below, so
+that a value out of range reads the same whichever way it came::
 
     error: argument --samples: must be a whole number ≥ 100 and ≤ 10_000_000 (…); got 10000001
     error: study.toml: allocation.samples: must be a whole number ≥ 100 and ≤ 10_000_000 (…); got 10000001

@@ -1,6 +1,7 @@
 """The Monte Carlo docking simulation (methods §6).
 
 Random blocks (:mod:`.random`), target poses and motion errors (:mod:`.draws`), the
-NumPy and numba docking engines behind one capability check (:mod:`.engines`), and
-the chunked driver (:mod:`.monte_carlo`).
+NumPy and numba docking engines behind one capability check (:mod:`.engines`), the
+chunked driver (:mod:`.monte_carlo`), and how a run executes (:mod:`.execution`: engine,
+threads, worker processes or a Dask cluster, chunk size, memory limit, progress).
 """

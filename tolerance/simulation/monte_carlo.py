@@ -1,5 +1,10 @@
 """The chunked Monte Carlo driver: whole random blocks per chunk, any workers or threads (methods §6).
 
+One chunk driver (:func:`_drive`) runs the jobs of every pass that simulates, in block order on
+the backend of the run's :class:`~.execution.ExecutionOptions`: :func:`monte_carlo` keeps the
+per-rotor outputs, :func:`summarise_run` summarises each chunk where it is simulated (the
+streaming first pass), and :meth:`SummarisedRun.select` is the second pass.
+
 The numbers depend only on the seed and the number of rotors, never on the chunk
 size, the worker processes or the threads (see :mod:`tolerance.simulation.random`).
 Every mode sees the same random numbers (common random numbers).
@@ -24,11 +29,11 @@ from .execution import ExecutionOptions
 from .memory import CACHE_BYTES, CACHED_BYTES_PER_ROTOR_MODE
 from .random import N_POSE_NORMALS, RNG_BLOCK, fill_blocks
 
+__all__ = ["monte_carlo", "BlockTask", "simulate_blocks", "chunk_ranges", "summarise_blocks", "select_blocks",
+           "SummarisedRun", "summarise_run", "DEFAULT_CHUNK"]
+
 #: Rotors per chunk when the execution options give none (4 random blocks).
 DEFAULT_CHUNK = 4 * RNG_BLOCK
-
-__all__ = ["monte_carlo", "BlockTask", "simulate_blocks", "chunk_ranges", "summarise_blocks", "select_blocks",
-           "SummarisedRun", "summarise_run"]
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,9 @@ evaluates the docking model directly (slower, no surrogate).
 
 Where it runs (docs/allocation.md#where-it-runs): the optimiser in this process, on the
 threaded kernel; the trade-off points (one job per mode and target) and, with more than one
-worker, the verification's blocks on the backend of ``workers`` / ``cluster`` / ``client``
-(:mod:`~tolerance.simulation.backends`), on the single-threaded kernel. The numbers do not
-depend on it.
+worker, the verification's blocks on the backend of the execution options (``workers``,
+``cluster``, ``client``: :class:`~tolerance.simulation.execution.ExecutionOptions`), on the
+single-threaded kernel. The numbers do not depend on it.
 """
 
 from __future__ import annotations
