@@ -37,6 +37,7 @@ _LAZY = {
     "run_validation": "analysis.validation.run",
     "RigAllocation": "analysis.allocation.rig_study",
     "run_allocation": "analysis.allocation.rig_study",
+    "ExecutionOptions": "simulation.execution",
 }
 
 
