@@ -6,8 +6,8 @@ Runs the paper study (``studies/zhou2022.toml``) in one process, side by side:
     and all five modes;
 (b) the vectorised NumPy engine and the numba engine, µs/rotor on the same modes at
     ``--samples`` rotors (numba warmed up first; its compile time is reported apart):
-    the serial kernel, the ``parallel=True`` kernel on 1, 2, … numba threads, and
-    ``monte_carlo`` with its default (all threads) and with ``threads=1``;
+    the serial kernel, the ``parallel=True`` kernel (rotor chunks over Python threads) on 1, 2, …
+    threads, and ``monte_carlo`` with its default (all threads) and with ``threads=1``;
 (c) the random-number floor (``block_normals`` + ``targets`` + ``motion_errors``);
 (d) engine / reference ratios (goal ≥ 300×) and the compute time of the five-mode
     paper study through ``run_study`` (goal < 1 s at 100,000 rotors);
@@ -48,6 +48,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 STUDY = ROOT / "studies" / "zhou2022.toml"
 sys.path.insert(0, str(HERE))
+sys.path.insert(1, str(ROOT))  # tests.scalar_oracle
 
 import reference as refmod  # noqa: E402
 
@@ -119,8 +120,9 @@ def us(seconds, n):
 #: Phases of run_study for the profile breakdown: label -> (file suffix, function name).
 _PHASES = {
     "run_study (whole call, under the profiler)": ("tolerance/run.py", "run_study"),
-    "numba kernel (run_serial + run_parallel)": ("tolerance/_numba_engine.py", ("run_serial", "run_parallel")),
-    "numba wrapper setup (simulate_dockings_numba − kernel)": ("tolerance/_numba_engine.py", "simulate_dockings_numba"),
+    "numba kernel (run_chunks)": ("tolerance/simulation/kernel/chunks.py", "run_chunks"),
+    "numba wrapper setup (simulate_dockings_numba − kernel)": ("tolerance/simulation/kernel/engine.py",
+                                                               "simulate_dockings_numba"),
     "random normals (block_normals)": ("tolerance/simulation.py", ("block_normals", "_fill_normals")),
     "target poses (targets)": ("tolerance/simulation.py", "targets"),
     "motion errors (motion_errors)": ("tolerance/simulation.py", "motion_errors"),
@@ -129,25 +131,31 @@ _PHASES = {
 }
 
 
+def _lane_kernel(a):
+    """The lane kernel (numba's JIT) on every rotor of ``a`` in one call."""
+    from tolerance.simulation.kernel.jit import run_range
+
+    run_range(0, a.N, a.rotors, a.shared, a.work(), a.outputs)
+
+
 def numba_engine_reference_warmup(study):
-    """Compile (or load) the scalar reference kernel before it is timed."""
-    from tolerance.simulation import numba_engine
-    from tolerance.simulation.compiled import kernel_args
-    from tolerance.simulation.numba_kernels import link_constants
+    """Compile (or load) the scalar oracle (``tests/scalar_oracle.py``) before it is timed."""
+    from tests.scalar_oracle import run_oracle
+    from tolerance.simulation.kernel import kernel_args
+    from tolerance.simulation.kernel.jit import link_constants
 
     tT, dq = refmod.reference_inputs(study.rig, study.scenario, study.seed, 8)
-    a = kernel_args(study.rig, study.scenario, study.modes, study.compensation, study.options, tT, dq,
-                    link_constants=link_constants)
-    numba_engine.run_reference(*a.named(a.work(1)).values(), a.N)
+    run_oracle(kernel_args(study.rig, study.scenario, study.modes, study.compensation, study.options, tT, dq,
+                           link_constants=link_constants))
 
 
 def lanes_vs_scalar(study, inputs, repeats):
-    """The serial lane kernel (``numba_engine.run_serial``) against the scalar reference kernel
-    (``run_reference``) on the same arguments (five modes, every chunk), alternating ``repeats``
-    rounds: µs per rotor, the paired ratio, and whether their outputs are the same bytes."""
-    from tolerance.simulation import numba_engine
-    from tolerance.simulation.compiled import kernel_args
-    from tolerance.simulation.numba_kernels import link_constants
+    """The serial lane kernel against the scalar oracle (``tests/scalar_oracle.py``) on the same
+    arguments (five modes, every chunk), alternating ``repeats`` rounds: µs per rotor, the paired
+    ratio, and whether their outputs are the same bytes."""
+    from tests.scalar_oracle import run_oracle
+    from tolerance.simulation.kernel import kernel_args
+    from tolerance.simulation.kernel.jit import link_constants
 
     rig, sc = study.rig, study.scenario
     args = [kernel_args(rig, sc, study.modes, study.compensation, study.options, a, b,
@@ -157,14 +165,14 @@ def lanes_vs_scalar(study, inputs, repeats):
     def once(fn):
         t0 = time.perf_counter()
         for a in args:
-            fn(*a.named(a.work(1)).values(), a.N)
+            fn(a)
         dt_ = time.perf_counter() - t0
-        return dt_, [{k: a.outputs[k].copy() for k in ("out_max", "out_std", "out_ok")} for a in args]
+        return dt_, [{k: getattr(a.outputs, k).copy() for k in ("out_max", "out_std", "out_ok")} for a in args]
 
     scalar, lanes, ratio = [], [], []
     for _ in range(repeats):
-        ts, ref = once(numba_engine.run_reference)
-        tl, got = once(numba_engine.run_serial)
+        ts, ref = once(run_oracle)
+        tl, got = once(_lane_kernel)
         scalar.append(ts)
         lanes.append(tl)
         ratio.append(ts / tl)
@@ -183,7 +191,7 @@ def profile_breakdown(pr):
         funcs = (func,) if isinstance(func, str) else func
         out[label] = sum(v[3] for k, v in stats.items() if k[0].endswith(suffix) and k[2] in funcs)
     wrapper = "numba wrapper setup (simulate_dockings_numba − kernel)"
-    out[wrapper] -= out["numba kernel (run_serial + run_parallel)"]
+    out[wrapper] -= out["numba kernel (run_chunks)"]
     total = out["run_study (whole call, under the profiler)"]
     out["everything else"] = total - sum(v for k, v in out.items() if k != "run_study (whole call, under the profiler)")
     return out
@@ -199,7 +207,7 @@ from tolerance.study.study_file import load_study
 from tolerance.simulation.random import block_normals
 from tolerance.simulation.draws import targets, motion_errors
 t_import0 = time.perf_counter()
-from tolerance.simulation.compiled import simulate_dockings_numba
+from tolerance.simulation.kernel import simulate_dockings_numba
 t_import = time.perf_counter() - t_import0
 s = load_study({study!r})
 z = block_normals(s.seed, 0, 64, 12)
@@ -219,8 +227,8 @@ print(json.dumps(dict(import_s=t_import, first_call_s=t_first, second_call_s=t_s
 
 
 def compile_probe(study_path):
-    """Fresh process, empty numba cache: true JIT compile time of the serial kernel, then
-    the extra compile of the ``parallel=True`` kernel (its callees already compiled)."""
+    """Fresh process, empty numba cache: true JIT compile time of the kernel, then its first
+    ``parallel=True`` call (the same kernel on Python threads: nothing more to compile)."""
     with tempfile.TemporaryDirectory(prefix="tolerance-numba-cache-") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         proc = subprocess.run(
@@ -332,7 +340,7 @@ def run(args):
     print(f"numba threads: {R['numba_threads']} (NUMBA_NUM_THREADS {numba.config.NUMBA_NUM_THREADS})\n")
 
     # -- numba warm-up (compile / cache load), excluded from timings -------------------
-    from tolerance.simulation.compiled import simulate_dockings_numba
+    from tolerance.simulation.kernel import simulate_dockings_numba
 
     tT_w, dq_w = refmod.reference_inputs(rig, sc, study.seed, 64)
     t0 = time.perf_counter()
@@ -341,7 +349,7 @@ def run(args):
     t0 = time.perf_counter()
     simulate_dockings_numba(rig, sc, study.modes, comp, opt, tT_w, dq_w, parallel=True)
     R["numba_parallel_first_call_s"] = time.perf_counter() - t0
-    R["numba_threading_layer"] = numba.threading_layer()
+    R["numba_threading_layer"] = "python threads (tolerance.simulation.kernel.chunks)"
     if args.compile_probe:
         R["numba_fresh_compile"] = compile_probe(args.study)
 
@@ -384,7 +392,7 @@ def run(args):
             R["monte_carlo_us"][name][key] = {"best": us(best, N), "median": us(med, N)}
             if key == "five":
                 mc_out[name] = res
-    # numba parallel=True kernel on 1, 2, … threads (numba.set_num_threads), and
+    # the parallel=True kernel on 1, 2, … threads (numba.set_num_threads, which it reads), and
     # monte_carlo restricted to one thread
     R["kernel_us"]["numba_parallel"] = {}
     R["kernel_us"]["numba_parallel_threads"] = {}
@@ -511,7 +519,7 @@ def report(R, study):
         print(f"  {label:{w}s}  {a:11.2f}  {b:11.2f}")
     lv = R["lanes_vs_scalar"]
     floor = R["rng_floor_us"]["best"]
-    print(f"\n(b') serial kernels, five modes, alternating: scalar reference {lv['scalar_us']['best']:.2f} µs "
+    print(f"\n(b') serial kernels, five modes, alternating: scalar oracle {lv['scalar_us']['best']:.2f} µs "
           f"(median {lv['scalar_us']['median']:.2f}), lanes {lv['lanes_us']['best']:.2f} µs "
           f"(median {lv['lanes_us']['median']:.2f}); paired ratio {lv['paired_ratio']['median']:.2f}×; "
           f"outputs identical as bytes: {'yes' if lv['identical_bytes'] else 'NO'}")

@@ -10,7 +10,7 @@ of them alike); the table gives the median and the best of the repeats:
 * ``study + numba kernel``: reading the study and rig files, importing numba and loading the
   docking kernel from numba's cache (one rotor docked, ``TOLERANCE_AOT=0``);
 * ``study + AOT kernel``: the same with the ahead-of-time kernel object (no numba import;
-  ``tolerance.simulation.aot_kernel``): the fixed cost of any run on the compiled engine;
+  ``tolerance.simulation.kernel.aot``): the fixed cost of any run on the compiled engine;
 * ``run 2 rotors``: ``tolerance run studies/zhou2022.toml --samples 2 --no-report`` (the
   fewest it takes): every fixed cost of a run (imports, study and rig files, kernel,
   statistics, the folder);
@@ -43,7 +43,7 @@ KERNEL = """
 import sys
 STUDY = sys.argv[1]
 from tolerance.study.study_file import load_study
-from tolerance.simulation.compiled import simulate_dockings_numba
+from tolerance.simulation.kernel import simulate_dockings_numba
 from tolerance.simulation.draws import targets, motion_errors
 from tolerance.simulation.random import block_normals
 st = load_study(STUDY)

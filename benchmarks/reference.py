@@ -360,7 +360,7 @@ def compare_with_engines(study, n_rotors=300, modes=None):
     out = {"numpy (same inputs)": max_abs_difference(ref, simulate_dockings(rig, sc, modes, comp, opt, tT, dq))}
     out["package per rotor"] = max_abs_difference(ref, package_dockings(rig, sc, modes, comp, opt, tT, dq))
     try:
-        from tolerance.simulation.compiled import simulate_dockings_numba
+        from tolerance.simulation.kernel import simulate_dockings_numba
     except ImportError:  # pragma: no cover - numba is a dependency of the project
         simulate_dockings_numba = None
     if simulate_dockings_numba is not None:

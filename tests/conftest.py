@@ -10,7 +10,7 @@ import pytest
 from tolerance.study.rig_file import load_rig
 from tolerance.study.study_file import load_study
 
-# The ahead-of-time kernel (tolerance.simulation.aot_kernel): never the user's cache, and off
+# The ahead-of-time kernel (tolerance.simulation.kernel.aot): never the user's cache, and off
 # unless asked for (TOLERANCE_AOT=1), so that the suite tests numba's path and saves no kernel
 # at its exit; tests/test_aot_kernel.py turns it on with a kernel cache of its own.
 os.environ["TOLERANCE_KERNEL_CACHE"] = tempfile.mkdtemp(prefix="tolerance-kernels-")

@@ -1,5 +1,5 @@
-"""The lane kernel (tolerance.simulation.numba_lanes) against the scalar kernel, byte for byte,
-and the lane operations (tolerance.simulation.lanes) against their scalar twins."""
+"""The lane kernel (tolerance.simulation.kernel.stages) against the scalar oracle (tests/scalar_oracle.py),
+byte for byte, and the lane operations (kernel.lanes) against their scalar twins."""
 
 import math
 
@@ -12,9 +12,11 @@ from numba import njit  # noqa: E402
 
 from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
-from tolerance.simulation import compiled, numba_engine  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
-from tolerance.simulation.lanes import (  # noqa: E402
+from tolerance.simulation.kernel import args as kargs  # noqa: E402
+from tolerance.simulation.kernel import jit  # noqa: E402
+from tolerance.simulation.kernel.chunks import run_chunks  # noqa: E402
+from tolerance.simulation.kernel.lanes import (  # noqa: E402
     any_zero,
     fma,
     lane,
@@ -26,8 +28,10 @@ from tolerance.simulation.lanes import (  # noqa: E402
     where_lt,
     where_ne,
 )
-from tolerance.simulation.numba_kernels import link_constants  # noqa: E402
+from tolerance.simulation.kernel.jit import link_constants  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
+
+from .scalar_oracle import run_oracle  # noqa: E402
 
 MODES = tuple(parse_mode(m) for m in ("none", "I", "II-1", "II-2", "II-3"))
 OUT = ("out_max", "out_std", "out_ok", "out_pose")
@@ -51,22 +55,32 @@ def _narrow_limits(rig, tT):
     return limits
 
 
+def _lanes(a, chunk=None) -> None:
+    """The lane kernel on every rotor of ``a``: one call, or chunks of ``chunk`` rotors on two threads."""
+    def bind():
+        work = a.work()
+        return lambda lo, hi: jit.run_range(lo, hi, a.rotors, a.shared, work, a.outputs)
+
+    kargs.raise_for_status(run_chunks(bind, a.N, threads=2 if chunk else 1, chunk=chunk))
+
+
 def _both(rig, scenario, modes, opts, tT, dq, *, fm, pose, chunk=None, **kw):
-    """Outputs of the scalar reference and of the lane kernel (serial, or numba's parallel kernel in
-    chunks of ``chunk`` rotors: ranges that start and end off the lanes' groups of four); joint
-    limits through the middle of the joint values."""
+    """Outputs of the scalar oracle and of the lane kernel (one call, or chunks of ``chunk`` rotors on
+    two threads: ranges that start and end off the lanes' groups of four); joint limits through the
+    middle of the joint values."""
     limits = _narrow_limits(rig, tT)
     outs = []
-    for fn in (numba_engine.run_reference, numba_engine.run_parallel if chunk else numba_engine.run_serial):
-        a = compiled.kernel_args(rig, scenario, modes, Compensation(0.73, 0.60), opts, tT, dq, pose=pose,
-                                 link_constants=link_constants, **kw)
-        a.inputs["fm"] = fm
-        a.inputs["limits"] = limits
+    for lanes in (False, True):
+        a = kargs.kernel_args(rig, scenario, modes, Compensation(0.73, 0.60), opts, tT, dq, pose=pose,
+                              link_constants=link_constants, **kw)
+        a.shared = a.shared._replace(fm=fm, limits=limits)
         for k in ("out_max", "out_std", "out_pose"):
-            a.outputs[k].fill(np.nan)
-        w = -(-a.N // chunk) if chunk and fn is not numba_engine.run_reference else 1
-        fn(*a.named(a.work(w)).values(), chunk or a.N)
-        outs.append(a.outputs)
+            getattr(a.outputs, k).fill(np.nan)
+        if lanes:
+            _lanes(a, chunk)
+        else:
+            run_oracle(a)
+        outs.append(a.outputs._asdict())
     return outs
 
 
@@ -76,7 +90,7 @@ def _assert_same_bytes(ref, got, what=""):
         assert ref[k].tobytes() == got[k].tobytes(), f"{what} {k}"
 
 
-#: The scalar reference kernel takes ~20 s to compile on a fresh clone: the comparisons with it run in
+#: The scalar oracle takes ~20 s to compile on a fresh clone: the comparisons with it run in
 #: the slow step of .ci/run (python -m pytest -m slow); the lane kernel meets the NumPy engine in the suite.
 SCALAR = pytest.mark.slow
 
@@ -179,9 +193,9 @@ def _scalar_ops(a, b, c, out):
 
 
 def test_lane_width_is_the_one_the_work_arrays_are_sized_for():
-    from tolerance.simulation.lanes import WIDTH
+    from tolerance.simulation.kernel.lanes import WIDTH
 
-    assert compiled._LANES == WIDTH
+    assert kargs.LANES == WIDTH
 
 
 def test_lane_operations_are_their_scalar_operations_bit_for_bit():
@@ -204,8 +218,15 @@ def test_lane_operations_are_their_scalar_operations_bit_for_bit():
     assert np.signbit(got[4][a == 0.0]).tolist() == (~np.signbit(a[a == 0.0])).tolist()  # -(±0) = ∓0
 
 
-@pytest.mark.parametrize("kernel", ["run_serial", pytest.param("run_reference", marks=SCALAR)])
-def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, scenario, kernel):
+def _run(kernel, a, work=None):
+    if kernel == "oracle":
+        run_oracle(a)
+    else:
+        kargs.raise_for_status(jit.run_range(0, a.N, a.rotors, a.shared, work or a.work(), a.outputs))
+
+
+@pytest.mark.parametrize("kernel", ["lanes", pytest.param("oracle", marks=SCALAR)])
+def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_oracle_would(rig, scenario, kernel):
     """A method II mode of zero iterations built directly (parse_mode refuses "II-0"); work arrays
     without room for four rotors; fewer than two measuring points (the σ divides by n − 1); a
     singular method I system (a zero pivot)."""
@@ -213,55 +234,59 @@ def test_the_kernel_refuses_what_it_cannot_dock_as_the_scalar_kernel_would(rig, 
 
     tT, dq = _inputs(rig, scenario, 9)
     with pytest.raises(ValueError, match="K ≥ 1"):
-        compiled.kernel_args(rig, scenario, [Mode("II-0", "II", 0)], Compensation(), ModelOptions(), tT, dq,
-                             link_constants=link_constants)
-    a = compiled.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
-                             link_constants=link_constants)
-    work = a.work(1)
-    work["g"] = np.empty((1, scenario.circle.points().shape[0]))  # the scalar kernel's size
-    with pytest.raises(ValueError, match="four rotors"):
-        numba_engine.run_serial(*a.named(work).values(), a.N)
-    singular = compiled.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
-                                    link_constants=link_constants)
-    singular.inputs["mcols"][0, 2] = 0.0  # joint 3 moves nothing: J has a zero column, a zero pivot
-    a.inputs["pts"] = np.ascontiguousarray(a.inputs["pts"][:1])
+        kargs.kernel_args(rig, scenario, [Mode("II-0", "II", 0)], Compensation(), ModelOptions(), tT, dq,
+                          link_constants=link_constants)
+    a = kargs.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
+                          link_constants=link_constants)
+    if kernel == "lanes":
+        with pytest.raises(ValueError, match="four rotors"):
+            _run(kernel, a, a.work()._replace(g=np.empty(scenario.circle.points().shape[0])))  # one rotor's size
+    singular = kargs.kernel_args(rig, scenario, MODES, Compensation(), ModelOptions(), tT, dq,
+                                 link_constants=link_constants)
+    singular.shared.mcols[0, 2] = 0.0  # joint 3 moves nothing: J has a zero column, a zero pivot
+    a.shared = a.shared._replace(pts=np.ascontiguousarray(a.shared.pts[:1]))
     for args in (a, singular):
         with pytest.raises(ZeroDivisionError, match="division by zero"):
-            getattr(numba_engine, kernel)(*args.named(args.work(1)).values(), args.N)
+            _run(kernel, args)
 
 
-def test_numba_cache_of_the_kernel_is_dropped_when_any_of_its_sources_changes(tmp_path):
-    """Numba keys a function's cache on its own file; the kernel inlines four files' code, so
-    a changed helper file alone must drop the kernels' cache files (and only theirs)."""
-    from tolerance.simulation import kernel_cache
+def test_every_source_of_the_kernel_keys_its_numba_cache(tmp_path):
+    """Numba keys a function's cache on its own file and its closure: the entry points carry the digest of
+    every file the kernel is compiled from, which changes with any of them; the helpers they inline are
+    never cached on their own (a stale helper could not be linked in)."""
+    import inspect
 
-    src, cache = tmp_path / "pkg", tmp_path / "pkg" / "__pycache__"
-    src.mkdir()
-    for name in kernel_cache.SOURCES:
-        (src / name).write_text(f"# {name}\n")
-    assert not kernel_cache.drop_stale(cache, src)  # no cache yet: the stamp is written
-    assert (cache / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest(src)
-    kernel = [cache / "numba_engine.run_serial-241.py311.nbi", cache / "numba_engine.run_serial-241.py311.1.nbc",
-              cache / "numba_lanes.run_range-316.py311.nbi", cache / "lanes.x-1.py311.nbi"]
-    other = [cache / "allocation.f-3.py311.nbi", cache / "numba_engine.cpython-311.pyc"]
-    for f in kernel + other:
-        f.write_bytes(b"x")
-    assert not kernel_cache.drop_stale(cache, src)  # the same sources: the cache stays
-    assert all(f.exists() for f in kernel + other)
-    (src / "numba_lanes.py").write_text("# changed\n")
-    assert kernel_cache.drop_stale(cache, src)
-    assert not any(f.exists() for f in kernel) and all(f.exists() for f in other)
-    assert not kernel_cache.drop_stale(cache, src)  # stamped again
+    from tolerance.simulation.kernel import lanes, primitives, sources, stages
 
-
-def test_the_package_kernel_cache_carries_the_stamp_of_its_sources():
-    """Importing the kernel's helpers leaves numba's cache folder of the kernel stamped with the
-    current sources (so that a stale kernel is never loaded)."""
-    from tolerance.simulation import kernel_cache, numba_kernels
-
-    folder = getattr(getattr(numba_kernels.link_constants, "_cache", None), "_cache_path", None)
-    if folder is None:
+    if jit.cache_folder() is None:
         pytest.skip("numba JIT disabled")
-    from pathlib import Path
+    for entry in (jit.run_range, jit.link_constants):
+        assert [c.cell_contents for c in entry.py_func.__closure__] == [sources.digest()]
+        assert entry.stats.cache_path is not None
+    helpers = [f for m in (lanes, primitives, stages) for _, f in inspect.getmembers(m)
+               if hasattr(f, "stats") and getattr(f, "__module__", "") == m.__name__]
+    assert len(helpers) > 20 and all(f.stats.cache_path is None for f in helpers)
+    for name in sources.COMPILED:
+        (tmp_path / name).write_text(f"# {name}\n")
+    before = sources.digest(here=tmp_path)
+    for name in sources.COMPILED:
+        (tmp_path / name).write_text(f"# {name} changed\n")
+        after = sources.digest(here=tmp_path)
+        assert after != before, name
+        before = after
 
-    assert (Path(folder) / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest()
+
+def test_importing_the_kernel_deletes_nothing(tmp_path):
+    """No cache file is removed at import, whatever its name (the former way to drop a stale kernel)."""
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    files = [tmp_path / "stages.run_range-316.py311.nbi", tmp_path / "jit.run_range-1.py311.1.nbc",
+             tmp_path / "tolerance-kernel-sources.sha256"]
+    for f in files:
+        f.write_text("x")
+    subprocess.run([sys.executable, "-c", "import tolerance.simulation.kernel.jit"], check=True, cwd=ROOT,
+                   env={**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)})
+    assert all(f.read_text() == "x" for f in files)

@@ -7,7 +7,7 @@ pytest.importorskip("numba")
 
 from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
-from tolerance.simulation.compiled import simulate_dockings_numba  # noqa: E402
+from tolerance.simulation.kernel import simulate_dockings_numba  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.engines import resolve_engine  # noqa: E402
 from tolerance.simulation.monte_carlo import monte_carlo  # noqa: E402
@@ -137,33 +137,31 @@ def test_run_study_records_threads_and_versions_are_cached(paper_study):
     assert package_versions()["numpy"] == np.__version__  # a copy each call
 
 
-def test_compile_note_needs_a_cache_of_both_kernels_from_these_sources(tmp_path, monkeypatch):
-    """The 'compiling once' note is due unless the kernel cache is stamped with the current sources'
-    digest and numba's index files of both kernels are there; a changed source (whatever its time)
-    or a missing kernel counts, a source touched without a change does not."""
-    import os
-
-    from tolerance.simulation import kernel_cache
+def test_compile_note_needs_the_marker_of_a_docking_on_these_sources(tmp_path, monkeypatch):
+    """The 'compiling once' note is due unless numba's cache folder of the kernel holds the marker that a
+    docking on the current sources leaves (a marker of other sources does not count); a folder numba
+    does not use (NUMBA_CACHE_DIR) or no JIT at all: no note. Judged without numba's own file names."""
     from tolerance.simulation.engines import compile_pending
+    from tolerance.simulation.kernel import jit, sources
 
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.delenv("NUMBA_DISABLE_JIT", raising=False)
-    for name in kernel_cache.SOURCES:
-        (tmp_path / name).write_text(f"# {name}\n")
-    cache = tmp_path / "__pycache__"
-    assert compile_pending(tmp_path)  # no cache at all
-    kernel_cache.drop_stale(cache, tmp_path)  # what the first import does: the stamp
-    assert compile_pending(tmp_path)  # stamped, but nothing compiled yet
-    (cache / "numba_engine.run_serial-229.py311.nbi").write_bytes(b"")
-    assert compile_pending(tmp_path)  # one kernel only
-    (cache / "numba_engine.run_parallel-243.py311.nbi").write_bytes(b"")
-    assert not compile_pending(tmp_path)
-    os.utime(tmp_path / "numba_engine.py", (4_000_000_000, 4_000_000_000))  # touched, not changed
-    assert not compile_pending(tmp_path)
-    (tmp_path / "numba_lanes.py").write_text("# edited\n")  # a helper file alone changed
+    assert compile_pending(tmp_path)  # nothing there
+    (tmp_path / sources.ready_marker("0" * 64)).touch()  # other sources
+    (tmp_path / "jit.run_range-60.py311.nbi").touch()  # numba's files are not read
     assert compile_pending(tmp_path)
+    (tmp_path / sources.ready_marker()).touch()
+    assert not compile_pending(tmp_path)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
-    assert not compile_pending(tmp_path)  # a cache elsewhere: nothing to judge from
+    assert not compile_pending(tmp_path / "empty")  # a cache elsewhere: nothing to judge from
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    # a docking on numba's JIT leaves the marker where numba caches the kernel
+    monkeypatch.setattr(jit, "cache_folder", lambda: str(tmp_path / "numba"))
+    monkeypatch.setattr(jit, "_marked", [])
+    (tmp_path / "numba").mkdir()
+    assert compile_pending(tmp_path / "numba")
+    jit.mark_compiled()
+    assert not compile_pending(tmp_path / "numba")
 
 
 @pytest.mark.parametrize("gap", ["axial", "distance"])

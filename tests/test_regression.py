@@ -211,7 +211,7 @@ def test_validation_is_bit_identical_but_for_the_sentences_and_the_verdict_rules
 def test_numba_engine_takes_per_rotor_static_and_known_errors(paper_study):
     """Per-rotor static and identified errors (as tolerance allocation draws them) give the
     NumPy engine's numbers, serial and parallel."""
-    from tolerance.simulation.compiled import simulate_dockings_numba
+    from tolerance.simulation.kernel import simulate_dockings_numba
 
     st = paper_study
     rig = st.rig

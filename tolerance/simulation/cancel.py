@@ -2,7 +2,7 @@
 
 A job that runs on a thread of :func:`~tolerance.simulation.backends.LocalBackend.map_ordered`'s
 overlap carries the stop flag of its job list, :func:`current`; the compiled kernel looks at it
-between rotor chunks and before it takes its turn (:mod:`.compiled`, :mod:`.aot_kernel`), so that
+between rotor chunks and before it takes its turn (:mod:`.kernel.chunks`, :mod:`.kernel.engine`), so that
 an interrupted run stops within one chunk of 2,048 rotors instead of finishing the chunks in
 flight. A job in the calling thread has no flag: an interrupt reaches it directly.
 """

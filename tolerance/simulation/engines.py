@@ -36,7 +36,7 @@ def select_engine(options: ModelOptions, engine: str, rig: Rig | None = None):
         if engine == "numba":
             raise ArgumentError("engine", "numba", f"cannot run this study: {why}; use numpy or auto")
         return simulate_dockings, "numpy"
-    from .compiled import simulate_dockings_numba
+    from .kernel import simulate_dockings_numba
 
     if not _numba_available():
         if engine == "numba":
@@ -51,9 +51,9 @@ def _numba_available() -> bool:
     import importlib.util
     import sys
 
-    from . import aot_kernel
+    from .kernel import aot
 
-    if "numba" in sys.modules or aot_kernel.load() is not None:
+    if "numba" in sys.modules or aot.load() is not None:
         return True
     try:
         return importlib.util.find_spec("numba") is not None
@@ -63,10 +63,10 @@ def _numba_available() -> bool:
 
 @contextmanager
 def numba_threads(n: int):
-    """The compiled kernel's thread count of the calling thread set to ``n``, restored afterwards.
-    Both loaders read it (:func:`~.compiled.requested_threads`); numba's JIT path hands it to
-    ``numba.set_num_threads`` for the call itself, so numba's own count is not touched here."""
-    from .compiled import requested_threads, set_requested_threads
+    """The compiled kernel's thread count of the calling thread set to ``n``, restored afterwards
+    (:func:`~.kernel.chunks.requested_threads`, which both loaders read; numba's own count is not
+    touched)."""
+    from .kernel.chunks import requested_threads, set_requested_threads
 
     before = requested_threads()
     set_requested_threads(n)
@@ -92,7 +92,7 @@ def resolve_threads(engine: str, workers: int = 1, threads: int | None = None) -
         return 1
     import sys
 
-    from .compiled import current_threads, default_threads
+    from .kernel.chunks import current_threads, default_threads
 
     numba = sys.modules.get("numba")  # not imported: its defaults, without importing it
     if threads is None:
@@ -109,42 +109,36 @@ def resolve_engine(options: ModelOptions, engine: str = "auto", rig: Rig | None 
 
 def compile_pending(here=None) -> bool:
     """True if the compiled engine has no cache yet, so that its first use compiles it (about
-    20–40 s); judged beside the engine's module (``here``: the folder of ``numba_engine.py``, by
-    default this package's) from the kernel cache's stamp of its sources
-    (:mod:`.kernel_cache`: a cache built from other sources is dropped on first use) and from
-    numba's index files of both kernels a run may use. Modification times are not compared:
-    numba keys its cache on the contents of a source, not on its time."""
+    20–40 s): no ahead-of-time kernel loads, and numba's cache folder of the kernel (``here``, by
+    default the one numba uses) holds no marker of a docking on the current sources
+    (:func:`~.kernel.sources.ready_marker`, left by :func:`~.kernel.jit.mark_compiled`)."""
     import os
     from pathlib import Path
 
-    from . import kernel_cache
+    from .kernel import sources
 
     if os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("NUMBA_DISABLE_JIT"):
         return False  # a cache elsewhere, or no compiling at all: nothing to say
     if here is None:
-        from . import aot_kernel
+        from .kernel import aot
 
-        if aot_kernel.load() is not None:
+        if aot.load() is not None:
             return False  # the ahead-of-time kernel runs: nothing is compiled
-    here = Path(__file__).resolve().parent if here is None else Path(here)
-    cache = here / "__pycache__"
-    try:
-        if (cache / kernel_cache.STAMP).read_text().strip() != kernel_cache.sources_digest(here):
-            return True
-    except OSError:
-        return True
-    kernels = {f.name.split(".run_")[1].split("-")[0] for f in cache.glob("numba_engine.run_*-*.nbi")}
-    return not {"serial", "parallel"} <= kernels
+        from .kernel.jit import cache_folder
+
+        here = cache_folder()
+        if here is None:
+            return False
+    return not (Path(here) / sources.ready_marker()).is_file()
 
 
 def engine_loader(engine: str | None) -> str | None:
     """How the compiled engine's kernel was loaded, for the provenance: ``"aot"`` (the
-    ahead-of-time object, :mod:`.aot_kernel`) or ``"jit"`` (numba's dispatchers); the loader of
+    ahead-of-time object, :mod:`.kernel.aot`) or ``"jit"`` (numba's dispatcher); the loader of
     this process's last compiled docking, else the one it would use (worker processes load
     from the same cache); None for another engine."""
     if engine != "numba":
         return None
-    from . import aot_kernel
-    from .compiled import last_loader
+    from .kernel import aot, last_loader
 
-    return last_loader() or ("aot" if aot_kernel.load() is not None else "jit")
+    return last_loader() or ("aot" if aot.load() is not None else "jit")

@@ -3,16 +3,15 @@
 
 :data:`lanes` is a numba type whose data model is the LLVM vector type. The arithmetic
 operators, :func:`fma`, ``abs``, ``math.sqrt`` (each one IEEE-754 instruction per lane), and
-``math.cos``, ``math.sin``, ``math.asin``, ``math.atan2`` (the scalar libm call of the scalar
-kernel, once per lane: vector libm would give other bits) are overloaded for it, with a
-float64 operand broadcast to every lane. Per lane every operation is the one the scalar code
-performs, so every lane's bits are the scalar result's: the kernel's helpers in
-:mod:`.numba_kernels` that have no data-dependent branch serve both, compiled once per type.
+``math.cos``, ``math.sin``, ``math.asin``, ``math.atan2`` (the scalar libm call, once per lane:
+vector libm would give other bits) are overloaded for it, with a float64 operand broadcast to
+every lane. Per lane every operation is the one scalar code performs, so every lane's bits are
+the scalar result's, and the branch-free helpers of :mod:`.primitives` serve lanes and scalars
+alike (numba compiles them once per type).
 
-:func:`fma` is the one fused multiply-add of both kernels (``llvm.fma.f64`` on scalars,
-``llvm.fma.v4f64`` on lanes). Nothing here divides by zero checked: a lane division is
-IEEE's (``x/0`` is ``±inf`` or NaN), as a select may discard a lane's value (see
-:mod:`.numba_lanes`).
+:func:`fma` is the kernel's one fused multiply-add (``llvm.fma.f64`` on scalars,
+``llvm.fma.v4f64`` on lanes). A lane division is IEEE's (``x/0`` is ``±inf`` or NaN, unchecked),
+since a select may discard a lane's value (:mod:`.stages`).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Whether NumPy's small-matrix product uses fused multiply-adds on this machine (pure NumPy).
 
 The compiled kernel follows NumPy's order of operations, fused or not, so that its results agree
-with the NumPy engine's (:mod:`tolerance.simulation.numba_engine`); the answer is passed to it as ``fm``.
+with the NumPy engine's (:mod:`.engine`); the answer is passed to it as ``Shared.fm``.
 """
 
 from __future__ import annotations

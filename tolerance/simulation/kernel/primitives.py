@@ -1,21 +1,14 @@
-"""The compiled primitives of the numba docking engine: 4×4 products, inverse, exp and vee,
-the closed-form IK, the chain tails, the adjoint transport and a small solver (methods §6.5).
+"""The docking kernel's branch-free helpers: 4×4 products, inverse, the coefficients of
+``H(e)``, vee, the closed-form IK from a clamped ``sin α``, the chain and its tails, the adjoint
+transport of link errors, the gaps of one measuring point (methods §2-§4).
 
-Each follows NumPy's order of operations (and its use of fused multiply-adds in matrix
-products, probed once per process) so that the engine agrees with the NumPy engine to
-within 1e-12 mm; see :mod:`tolerance.simulation.numba_engine`.
-
-The primitives take and return tuples (a transform: the 12 entries of its rows 0..2; a
-twist or a link error: 6 entries), for a chain of 6 links; they are inlined by LLVM
-(``forceinline=True``) into the one kernel function.
-
-Numba's cache of a kernel is invalidated by a change of the kernel's own source file
-only; the kernel inlines this file's helpers, so at import a numba cache of the kernel
-built from other sources is removed (:func:`.kernel_cache.drop_stale`).
-
-The helpers without a data-dependent branch also serve the lane kernel (:mod:`.numba_lanes`):
-their operators and :func:`fma` are overloaded for :data:`.lanes.lanes`, so numba compiles them
-once per argument type.
+Each follows NumPy's order of operations, and its use of fused multiply-adds in small matrix
+products (``fm``, probed once per process: :mod:`.fma_probe`), so that the kernel agrees with
+the NumPy engine far inside 1e-12 mm. A transform is a 12-tuple (rows 0..2 of the 4×4 matrix),
+a twist or a link error a 6-tuple, of floats or of :data:`.lanes.lanes`: tuples stay in
+registers, where scratch arrays that numba cannot prove free of aliasing were stored and
+reloaded at every step. Every helper is inlined by LLVM (``forceinline``) and takes row tuples
+rather than a literal index (numba would compile one specialisation per literal).
 """
 
 from __future__ import annotations
@@ -23,23 +16,21 @@ from __future__ import annotations
 import math
 
 from numba import njit
-from numba.core import types as nbt
-from numba.extending import intrinsic
-from numba.np.arrayobj import make_array, populate_array
 
-from . import kernel_cache
 from .lanes import fma, like
 
-__all__ = ["fma", "madd", "borrow", "IDENT", "ZERO6", "link_constants", "link", "mul",
-           "mul_row", "load", "inverse", "exp_se3", "exp_terms", "vee", "rh_dot", "ik_sin_alpha", "ik_from", "ik",
-           "axial_gap", "distance_gap", "link_table", "rows", "joint_link",
-           "tails", "ad_inv", "end_frame_error", "pose_with_error", "actual_errors", "solve", "np_sum"]
+__all__ = ["madd", "IDENT", "ZERO6", "link", "mul", "mul_row", "inverse", "exp_terms", "vee", "rh_dot",
+           "ik_sin_alpha", "ik_from", "axial_gap", "distance_gap", "link_table", "rows", "joint_link", "tails",
+           "ad_inv", "add6", "end_frame_error", "pose_with_error", "actual_errors"]
+
+#: Inlined by LLVM, never cached on their own: only the kernel's entry points are (:mod:`.jit`).
+_J = dict(cache=False, fastmath=False, forceinline=True)
 
 
 # --------------------------------------------------------------------------- FMA
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=False, fastmath=False, inline="always")
 def madd(fm, a, b, c):
     """``a·b + c``: fused if ``fm`` (NumPy's BLAS does), else two roundings."""
     if fm:
@@ -47,65 +38,14 @@ def madd(fm, a, b, c):
     return a * b + c
 
 
-@intrinsic
-def borrow(typingctx, arr):
-    """The array ``arr`` as an unmanaged view: same data, shape and strides, no
-    meminfo (as numba's gufunc wrappers build their arrays).
-
-    Every view a kernel takes (``A[i]``, ``tT[r]``, ``Mt[0]`` …) increments and later
-    decrements the meminfo's reference count with an atomic instruction; on the
-    managed arrays passed in from Python that cost a third of the serial kernel's
-    time (the ``parallel=True`` kernel never paid it: its gufunc body sees
-    unmanaged arrays). Views of an unmanaged array skip the counting. Only for
-    arrays that the caller keeps alive for the whole call (the kernels' arguments).
-    """
-    if not isinstance(arr, nbt.Array):
-        return None
-
-    def codegen(context, builder, signature, args):
-        src = make_array(signature.args[0])(context, builder, value=args[0])
-        dst = make_array(signature.return_type)(context, builder)
-        populate_array(dst, data=src.data, shape=src.shape, strides=src.strides,
-                       itemsize=src.itemsize, meminfo=None)
-        return dst._getvalue()
-
-    return arr(arr), codegen
-
-
-
-# --------------------------------------------------------------------------- helpers
-#
-# A rigid transform is a 12-tuple ``(X00, X01, X02, X03, X10, …, X23)``: rows 0..2 of
-# the 4×4 matrix, whose last row is ``[0 0 0 1]``; a twist or an error is a 6-tuple.
-# Tuples are values: numba keeps them in registers (or spills them to its own stack),
-# where 4×4 scratch arrays, which it cannot prove free of aliasing, were stored and
-# reloaded at every step. Every expression is the one the array version computed, in
-# the same order.
+# --------------------------------------------------------------------------- transforms and twists
 
 #: The identity transform.
 IDENT = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, fastmath=False)
-def link_constants(nominal, slots, lc):
-    """Per-link constants of :func:`tails` into ``lc`` (n, 6): ``cos θ, sin θ`` (of a
-    prismatic link's constant θ; zero for a revolute link, whose θ varies), ``cos α,
-    sin α, cos β, sin β``; compiled ``math.cos``/``math.sin`` as inside the kernel."""
-    for i in range(nominal.shape[0]):
-        if slots[i] == 0:
-            lc[i, 0] = 0.0
-            lc[i, 1] = 0.0
-        else:
-            lc[i, 0] = math.cos(nominal[i, 0])
-            lc[i, 1] = math.sin(nominal[i, 0])
-        lc[i, 2] = math.cos(nominal[i, 3])
-        lc[i, 3] = math.sin(nominal[i, 3])
-        lc[i, 4] = math.cos(nominal[i, 4])
-        lc[i, 5] = math.sin(nominal[i, 4])
-
-
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def link(ct, st, d, a, ca, sa, cb, sb):
     """Five-parameter link transform Rz(θ)Tz(d)Tx(a)Rx(α)Ry(β), from the cosines and
     sines of θ, α and β."""
@@ -114,7 +54,7 @@ def link(ct, st, d, a, ca, sa, cb, sb):
             -ca * sb, sa, ca * cb, d)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def mul_row(x0, x1, x2, x3, Y, fm):
     """The row ``(x0, x1, x2, x3)`` of a transform times the transform ``Y`` (4-tuple).
 
@@ -127,7 +67,7 @@ def mul_row(x0, x1, x2, x3, Y, fm):
             madd(fm, x2, Y[11], madd(fm, x1, Y[7], x0 * Y[3])) + x3)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def mul(X, Y, fm):
     """``X @ Y`` of two transforms, each row as :func:`mul_row`."""
     r0 = mul_row(X[0], X[1], X[2], X[3], Y, fm)
@@ -136,15 +76,7 @@ def mul(X, Y, fm):
     return (r0[0], r0[1], r0[2], r0[3], r1[0], r1[1], r1[2], r1[3], r2[0], r2[1], r2[2], r2[3])
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
-def load(T, r):
-    """The (4, 4) array ``T[r]`` as a transform (indexed in place: a view ``T[r]`` would
-    cost reference counting)."""
-    return (T[r, 0, 0], T[r, 0, 1], T[r, 0, 2], T[r, 0, 3], T[r, 1, 0], T[r, 1, 1], T[r, 1, 2], T[r, 1, 3],
-            T[r, 2, 0], T[r, 2, 1], T[r, 2, 2], T[r, 2, 3])
-
-
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def inverse(T):
     """Inverse of a rigid transform (``Rᵀ``, ``−Rᵀp``)."""
     return (T[0], T[4], T[8], -(T[0] * T[3] + T[4] * T[7] + T[8] * T[11]),
@@ -152,22 +84,7 @@ def inverse(T):
             T[2], T[6], T[10], -(T[2] * T[3] + T[6] * T[7] + T[10] * T[11]))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
-def exp_se3(e0, e1, e2, w0, w1, w2, fm):
-    """``H(e)``: Rodrigues rotation of ``w`` and translation ``(e0, e1, e2)``
-    (``I + s1·K + s2·K²`` as in :func:`kinematics.exp_se3`)."""
-    th2 = w0 * w0 + w1 * w1 + w2 * w2
-    if th2 < 1e-16:
-        s1 = 1.0 - th2 / 6.0
-        s2 = 0.5 - th2 / 24.0
-    else:
-        th = math.sqrt(th2)
-        s1 = math.sin(th) / th
-        s2 = (1.0 - math.cos(th)) / (th * th)
-    return exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm)
-
-
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm):
     """``H(e)`` from its coefficients ``s1 = sin θ/θ``, ``s2 = (1 − cos θ)/θ²``."""
     # K = skew(w) in the layout of kinematics.delta (zero diagonal)
@@ -187,25 +104,25 @@ def exp_terms(e0, e1, e2, w0, w1, w2, s1, s2, fm):
             s1 * k20 + s2 * kk20, s1 * k21 + s2 * kk21, 1.0 + s2 * kk22, e2)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def vee(E):
     """The twist ``(E[0:3, 3], ½(E21 − E12), ½(E02 − E20), ½(E10 − E01))``."""
     return (E[3], E[7], E[11], 0.5 * (E[9] - E[6]), 0.5 * (E[2] - E[8]), 0.5 * (E[4] - E[1]))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def rh_dot(t0, t1, t2, h0, h1, h2, fm):
     """``(R · R_homeᵀ)[i, j]`` from row ``i`` of ``R`` and row ``j`` of ``R_home``."""
     return madd(fm, t2, h2, madd(fm, t1, h1, t0 * h0))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def ik_sin_alpha(T, Rh, fm):
     """``sin α`` of the closed-form IK (methods §2.3) of the pose ``T``, before its clamp to [−1, 1]."""
     return -rh_dot(T[4], T[5], T[6], Rh[2, 0], Rh[2, 1], Rh[2, 2], fm)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def ik_from(T, s, ikc, Rh, fm):
     """The closed-form IK's ``q`` (6-tuple) of the pose ``T`` from its clamped ``sin α``, ``s``."""
     a1, a2, a3, a4, d5, d6, o1, o2, o4 = (
@@ -226,24 +143,13 @@ def ik_from(T, s, ikc, Rh, fm):
     return (dd1 - o1, dd2 - o2, beta, dd4 - o4, alpha, gamma)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
-def ik(T, ikc, Rh, fm):
-    """Closed-form inverse kinematics (methods §2.3) of the pose ``T``: ``q`` (6-tuple)."""
-    s = ik_sin_alpha(T, Rh, fm)
-    if s > 1.0:
-        s = 1.0
-    elif s < -1.0:
-        s = -1.0
-    return ik_from(T, s, ikc, Rh, fm)
-
-
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def axial_gap(e20, e21, e23, px, py):
     """``|[0 0 1 0]·E·p|`` of the measuring point ``p = (px, py, 0)`` from row 2 of ``E``."""
     return abs(e20 * px + e21 * py + e23)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def distance_gap(E0, E1, E2, px, py, pz):
     """``‖E·p − p‖`` of the measuring point ``p`` from the rows ``E0, E1, E2`` (4-tuples) of ``E``."""
     v0 = ((E0[0] * px + E0[2] * pz) + (E0[1] * py + E0[3])) - px
@@ -252,10 +158,10 @@ def distance_gap(E0, E1, E2, px, py, pz):
     return math.sqrt(((0.0 + v0 * v0) + v1 * v1) + v2 * v2)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def link_table(nominal, slots, lc):
     """Per link ``(slot, θ, d, a, cos θ, sin θ, cos α, sin α, cos β, sin β)`` of the 6-link
-    chain (the cosines and sines of :func:`link_constants`).
+    chain (the cosines and sines of :func:`.jit.link_constants`).
 
     Helpers take such rows, not a link's index: numba compiles a jitted function once per
     literal integer argument.
@@ -268,7 +174,7 @@ def link_table(nominal, slots, lc):
             (slots[5], nominal[5, 0], nominal[5, 1], nominal[5, 2], lc[5, 0], lc[5, 1], lc[5, 2], lc[5, 3], lc[5, 4], lc[5, 5]))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def rows(A, k):
     """``A[k]`` (A: (·, 6, 6)) as 6 rows of 6."""
     return ((A[k, 0, 0], A[k, 0, 1], A[k, 0, 2], A[k, 0, 3], A[k, 0, 4], A[k, 0, 5]),
@@ -279,7 +185,7 @@ def rows(A, k):
             (A[k, 5, 0], A[k, 5, 1], A[k, 5, 2], A[k, 5, 3], A[k, 5, 4], A[k, 5, 5]))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def joint_link(qi, L):
     """Transform of the link with row ``L`` of :func:`link_table` at joint value ``qi``.
     Only a revolute link's θ varies with ``q``; every other cosine and sine is a per-link
@@ -292,7 +198,7 @@ def joint_link(qi, L):
     return link(ct, st, d, L[3], L[6], L[7], L[8], L[9])
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def tails(q, links, fm):
     """Tails ``U_i = A_{i+1}···A_6`` of the 6-link chain (``links``: :func:`link_table`) at
     ``q`` (6-tuple) and its pose ``T = A_1·U_1``: ``((U_1, …, U_6), T)``, ``U_6 = I``."""
@@ -305,7 +211,7 @@ def tails(q, links, fm):
     return (U0, U1, U2, U3, U4, IDENT), T
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def ad_inv(Ui, e):
     """``Ad⁻¹(U_i)·e`` (6-tuple): ``d' = Rᵀ(d + w × p)``, ``w' = Rᵀ w`` (methods §3.3)."""
     e0, e1, e2, w0, w1, w2 = e
@@ -321,24 +227,24 @@ def ad_inv(Ui, e):
             Ui[2] * w0 + Ui[6] * w1 + Ui[10] * w2)
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
-def _add6(s, t):
+@njit(**_J)
+def add6(s, t):
     return (s[0] + t[0], s[1] + t[1], s[2] + t[2], s[3] + t[3], s[4] + t[4], s[5] + t[5])
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def end_frame_error(U, E):
     """``ε = Σ_i Ad⁻¹(U_i)·e_i`` (6-tuple) of the link errors ``E`` (6 rows ``e_i``), summed
     from zero in link order."""
-    s = _add6(ZERO6, ad_inv(U[0], E[0]))
-    s = _add6(s, ad_inv(U[1], E[1]))
-    s = _add6(s, ad_inv(U[2], E[2]))
-    s = _add6(s, ad_inv(U[3], E[3]))
-    s = _add6(s, ad_inv(U[4], E[4]))
-    return _add6(s, ad_inv(U[5], E[5]))
+    s = add6(ZERO6, ad_inv(U[0], E[0]))
+    s = add6(s, ad_inv(U[1], E[1]))
+    s = add6(s, ad_inv(U[2], E[2]))
+    s = add6(s, ad_inv(U[3], E[3]))
+    s = add6(s, ad_inv(U[4], E[4]))
+    return add6(s, ad_inv(U[5], E[5]))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def pose_with_error(T, eps, fm):
     """``M = T + T·Δ(ε)`` (Eq. 11) of the pose ``T`` and the end-frame error ``ε``; ``T·Δ`` as the
     k-ordered product without its zero terms."""
@@ -357,83 +263,15 @@ def pose_with_error(T, eps, fm):
             T[11] + madd(fm, T[10], d2, madd(fm, T[9], d1, T[8] * d0)))
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def _axpy6(e, f, m):
     return (e[0] + f * m[0], e[1] + f * m[1], e[2] + f * m[2], e[3] + f * m[3], e[4] + f * m[4], e[5] + f * m[5])
 
 
-@njit(cache=True, fastmath=False, forceinline=True)
+@njit(**_J)
 def actual_errors(E, DQ, M):
     """The actual link errors ``e_i + DQ[i]·m_i``: static errors ``E`` and the motion error
     ``DQ[i]`` of joint ``i`` (a 6-tuple) along its column ``m_i`` (rows ``M``)."""
     return (_axpy6(E[0], DQ[0], M[0]), _axpy6(E[1], DQ[1], M[1]), _axpy6(E[2], DQ[2], M[2]),
             _axpy6(E[3], DQ[3], M[3]), _axpy6(E[4], DQ[4], M[4]), _axpy6(E[5], DQ[5], M[5]))
 
-
-@njit(cache=True, fastmath=False, forceinline=True)
-def solve(Ab, x):
-    """Solve the ``m×m`` system held augmented in ``Ab`` (m, m+1) by Gaussian
-    elimination with partial pivoting, in place; the solution goes to ``x`` (m,)."""
-    m = Ab.shape[0]
-    for c in range(m):
-        p = c
-        big = abs(Ab[c, c])
-        for r in range(c + 1, m):
-            v = abs(Ab[r, c])
-            if v > big:
-                big = v
-                p = r
-        if p != c:
-            for k in range(c, m + 1):
-                t = Ab[c, k]
-                Ab[c, k] = Ab[p, k]
-                Ab[p, k] = t
-        piv = Ab[c, c]
-        for r in range(c + 1, m):
-            f = Ab[r, c] / piv
-            if f != 0.0:
-                for k in range(c + 1, m + 1):
-                    Ab[r, k] -= f * Ab[c, k]
-    for c in range(m - 1, -1, -1):
-        s = Ab[c, m]
-        for k in range(c + 1, m):
-            s -= Ab[c, k] * x[k]
-        x[c] = s / Ab[c, c]
-
-
-@njit(cache=True, fastmath=False, forceinline=True)
-def np_sum(g, n):
-    """``Σ g[:n]`` in the order of NumPy's pairwise summation (n ≤ 128 exactly)."""
-    if n < 8:
-        s = 0.0
-        for j in range(n):
-            s += g[j]
-        return s
-    r0, r1, r2, r3, r4, r5, r6, r7 = g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]
-    i = 8
-    while i < n - (n % 8):
-        r0 += g[i]
-        r1 += g[i + 1]
-        r2 += g[i + 2]
-        r3 += g[i + 3]
-        r4 += g[i + 4]
-        r5 += g[i + 5]
-        r6 += g[i + 6]
-        r7 += g[i + 7]
-        i += 8
-    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        s += g[i]
-        i += 1
-    return s
-
-
-def _drop_stale_cache() -> None:
-    """Remove numba's cache of the kernels if it was built from other sources (before any
-    dispatcher of the kernel loads it; :mod:`.kernel_cache`)."""
-    path = getattr(getattr(link_constants, "_cache", None), "_cache_path", None)  # None without JIT
-    if path:
-        kernel_cache.drop_stale(path)
-
-
-_drop_stale_cache()
