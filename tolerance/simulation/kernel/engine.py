@@ -27,6 +27,7 @@ from .chunks import PARALLEL, current_threads, run_chunks
 __all__ = ["simulate_dockings_numba", "last_loader"]
 
 _last = {"loader": None}
+_compiled: list = []  # numba's dispatcher has compiled (or loaded) the kernel in this process
 
 
 def last_loader() -> str | None:
@@ -35,11 +36,13 @@ def last_loader() -> str | None:
 
 
 def _jit_binder(a: KernelArgs):
-    """``bind()`` for :func:`~.chunks.run_chunks` on numba's dispatcher, compiled (or loaded) here
-    first, not in the threads."""
+    """``bind()`` for :func:`~.chunks.run_chunks` on numba's dispatcher, compiled (or loaded) in the
+    calling thread by the first docking of the process, not in the threads."""
     from .jit import run_range
 
-    raise_for_status(run_range(0, 0, a.rotors, a.shared, a.work(), a.outputs))
+    if not _compiled:
+        raise_for_status(run_range(0, 0, a.rotors, a.shared, a.work(), a.outputs))
+        _compiled.append(True)
 
     def bind():
         work = a.work()
