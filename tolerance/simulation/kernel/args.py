@@ -140,7 +140,8 @@ def _check(rig: Rig, modes, options) -> list:
     return modes
 
 
-def _rotors(rig: Rig, comp: Compensation, tT, dq, static, known) -> Rotors:
+def _rotors(rig: Rig, scenario, comp: Compensation, tT, dq, static, known) -> Rotors:
+    """The per-rotor inputs, from the draws and the rig, scenario and compensator they are drawn for."""
     n = rig.chain.n_links
     tT = np.require(tT, dtype=np.float64, requirements=("C", "W"))
     dq = np.require(dq, dtype=np.float64, requirements=("C", "W"))
@@ -185,7 +186,7 @@ def kernel_args(rig: Rig, scenario, modes, comp: Compensation, options, tT, dq, 
     documents). ``link_constants(nominal, slots, lc)`` fills the per-link constants (the compiled
     kernel's, so that they are its bits)."""
     modes = _check(rig, modes, options)
-    rotors = _rotors(rig, comp, tT, dq, static, known)
+    rotors = _rotors(rig, scenario, comp, tT, dq, static, known)
     N, n_modes = rotors.tT.shape[0], len(modes)
     outputs = Outputs(out_max=np.empty((n_modes, N)), out_std=np.empty((n_modes, N)),
                       out_ok=np.empty((n_modes, N), dtype=np.bool_),
