@@ -129,7 +129,7 @@ def _np_sum(g, n):
 
 
 @njit(**_J)
-def _execute(q, U, T, Ti, r, R, S, g, O, mi):
+def _execute(q, U, T, Ti, r, R, S, g, out, mi):
     fm = S.fm
     DQ = (R.dq[r, 0], R.dq[r, 1], R.dq[r, 2], R.dq[r, 3], R.dq[r, 4], R.dq[r, 5])
     ES = rows(R.e_static, r % R.e_static.shape[0])
@@ -146,10 +146,10 @@ def _execute(q, U, T, Ti, r, R, S, g, O, mi):
         E1 = mul_row(Ti[4], Ti[5], Ti[6], Ti[7], M, fm)
         for j in range(npts):
             g[j] = distance_gap(E0, E1, E2, pts[j, 0], pts[j, 1], pts[j, 2])
-    if O.want_pose:
-        O.out_pose[mi, r, 0] = e23
-        O.out_pose[mi, r, 1] = e21
-        O.out_pose[mi, r, 2] = -e20
+    if out.want_pose:
+        out.out_pose[mi, r, 0] = e23
+        out.out_pose[mi, r, 1] = e21
+        out.out_pose[mi, r, 2] = -e20
     mx = g[0]
     for j in range(1, npts):
         if g[j] > mx:
@@ -158,17 +158,17 @@ def _execute(q, U, T, Ti, r, R, S, g, O, mi):
     for j in range(npts):
         v = g[j] - mean
         g[j] = v * v
-    O.out_max[mi, r] = mx
-    O.out_std[mi, r] = math.sqrt(_np_sum(g, npts) / (npts - 1))
+    out.out_max[mi, r] = mx
+    out.out_std[mi, r] = math.sqrt(_np_sum(g, npts) / (npts - 1))
     ok = True
     for i in range(6):
         if not (q[i] >= S.limits[i, 0] and q[i] <= S.limits[i, 1]):
             ok = False
-    O.out_ok[mi, r] = ok
+    out.out_ok[mi, r] = ok
 
 
 @njit(**_J)
-def _rotor(r, R, S, Ab, x, g, O):
+def _rotor(r, R, S, Ab, x, g, out):
     """All modes of rotor ``r``: stage 0 ``q0``, stage 1 method I, stage ``1 + k`` method II's iteration k."""
     fm = S.fm
     Ek = rows(R.e_known, r % R.e_known.shape[0])
@@ -212,16 +212,16 @@ def _rotor(r, R, S, Ab, x, g, O):
         for mi in range(S.mode_kind.shape[0]):
             kind = S.mode_kind[mi]
             if (kind == 0 and st == 0) or (kind == 1 and st == 1) or (kind == 2 and S.mode_iter[mi] == st - 1):
-                _execute(q, U, T, Ti, r, R, S, g, O, mi)
+                _execute(q, U, T, Ti, r, R, S, g, out, mi)
 
 
 def _entry(key):
-    def oracle(R, S, O):
+    def oracle(R, S, out):
         key  # noqa: B018 - numba's cache key: the kernel's sources
         Ab, x, g = np.empty((6, 7)), np.empty(6), np.empty(S.pts.shape[0])
-        R, S, O = borrow(R), borrow(S), borrow(O)
+        R, S, out = borrow(R), borrow(S), borrow(out)
         for r in range(R.tT.shape[0]):
-            _rotor(r, R, S, Ab, x, g, O)
+            _rotor(r, R, S, Ab, x, g, out)
 
     return njit(cache=True, fastmath=False, nogil=True)(oracle)
 

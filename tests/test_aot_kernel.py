@@ -18,9 +18,8 @@ pytestmark = pytest.mark.slow
 
 from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
-from tolerance.simulation.kernel import aot, args, chunks  # noqa: E402
-from tolerance.simulation.kernel import last_loader, simulate_dockings_numba  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
+from tolerance.simulation.kernel import aot, args, chunks, last_loader, simulate_dockings_numba  # noqa: E402  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
 
 from .conftest import ROOT, STUDY_FILE  # noqa: E402

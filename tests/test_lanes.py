@@ -16,6 +16,7 @@ from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.kernel import args as kargs  # noqa: E402
 from tolerance.simulation.kernel import jit  # noqa: E402
 from tolerance.simulation.kernel.chunks import run_chunks  # noqa: E402
+from tolerance.simulation.kernel.jit import link_constants  # noqa: E402
 from tolerance.simulation.kernel.lanes import (  # noqa: E402
     any_zero,
     fma,
@@ -28,7 +29,6 @@ from tolerance.simulation.kernel.lanes import (  # noqa: E402
     where_lt,
     where_ne,
 )
-from tolerance.simulation.kernel.jit import link_constants  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402
 
 from .scalar_oracle import run_oracle  # noqa: E402

@@ -7,9 +7,9 @@ pytest.importorskip("numba")
 
 from tolerance.model.compensation import Compensation, parse_mode  # noqa: E402
 from tolerance.model.scenario import ModelOptions  # noqa: E402
-from tolerance.simulation.kernel import simulate_dockings_numba  # noqa: E402
 from tolerance.simulation.draws import motion_errors, targets  # noqa: E402
 from tolerance.simulation.engines import resolve_engine  # noqa: E402
+from tolerance.simulation.kernel import simulate_dockings_numba  # noqa: E402
 from tolerance.simulation.monte_carlo import monte_carlo  # noqa: E402
 from tolerance.simulation.numpy_engine import simulate_dockings  # noqa: E402
 from tolerance.simulation.random import block_normals  # noqa: E402

@@ -3,7 +3,7 @@ file once, and loaded later without numba.
 
 Why: a run that imports numba pays ~0.5 s before its first rotor (the import, and the refresh of
 numba's target registry before any cached function loads; ``benchmarks/README.md``); loading
-the object takes ~10 ms and no numba.
+the object (its key and the link) takes ~20 ms and no numba.
 
 :func:`build` (numba needed) compiles a C-ABI entry per kernel function (arrays as a pointer and
 their shape, bools and ints as ``int64``, floats as ``double``; the status as the result) around

@@ -32,7 +32,19 @@ from typing import NamedTuple
 from numba import njit
 
 from .args import DIVISION_BY_ZERO, MODE_I, MODE_II, MODE_NONE, OK, SYSTEM, WORK_TOO_SMALL
-from .lanes import WIDTH, any_zero, lane, load_row, splat, vload, vstore, where_eq, where_gt, where_lt, where_ne
+from .lanes import (
+    WIDTH,
+    any_zero,
+    lane,
+    load_row,
+    splat,
+    vload,
+    vstore,
+    where_eq,
+    where_gt,
+    where_lt,
+    where_ne,
+)
 from .primitives import (
     actual_errors,
     ad_inv,
@@ -172,19 +184,19 @@ def _gaps(M, G, R, S, W):
 
 
 @njit(**_J)
-def _execute(q, U, T, G, R, S, W, O, mi):
+def _execute(q, U, T, G, R, S, W, out, mi):
     """The command ``q`` (tails ``U``, pose ``T``) executed with the rotors' static and motion errors:
     its gaps' max and σ, its joint-limit test and, with ``want_pose``, ``[E[2,3], E[2,1], −E[2,0]]``
     into the outputs of mode ``mi``."""
     M = pose_with_error(T, end_frame_error(U, actual_errors(G.ES, G.DQ, G.MC)), S.fm)  # Eq. 11
     e20, e21, e23 = _gaps(M, G, R, S, W)
     r, nl, g, npts = G.r, G.nl, W.g, S.pts.shape[0]
-    if O.want_pose:
+    if out.want_pose:
         me20 = -e20
         for k in range(nl):
-            O.out_pose[mi, r + k, 0] = lane(e23, k)
-            O.out_pose[mi, r + k, 1] = lane(e21, k)
-            O.out_pose[mi, r + k, 2] = lane(me20, k)
+            out.out_pose[mi, r + k, 0] = lane(e23, k)
+            out.out_pose[mi, r + k, 1] = lane(e21, k)
+            out.out_pose[mi, r + k, 2] = lane(me20, k)
     mx = vload(g, 0)
     for j in range(1, npts):
         gj = vload(g, j)
@@ -195,14 +207,14 @@ def _execute(q, U, T, G, R, S, W, O, mi):
         vstore(g, j, v * v)
     sd = math.sqrt(_sum(g, npts) / float(npts - 1))
     for k in range(nl):
-        O.out_max[mi, r + k] = lane(mx, k)
-        O.out_std[mi, r + k] = lane(sd, k)
+        out.out_max[mi, r + k] = lane(mx, k)
+        out.out_std[mi, r + k] = lane(sd, k)
         ok = True
         for i in range(6):
             qi = lane(q[i], k)
             if not (qi >= S.limits[i, 0] and qi <= S.limits[i, 1]):
                 ok = False
-        O.out_ok[mi, r + k] = ok
+        out.out_ok[mi, r + k] = ok
 
 
 # --------------------------------------------------------------------------- compensation
@@ -288,7 +300,7 @@ def _method_II_input(Tin, Tc, eps, G, S):
 
 
 @njit(**_J)
-def _group(r, nl, R, S, W, O):
+def _group(r, nl, R, S, W, out):
     """Every mode of the rotors ``r .. r+nl-1`` (``nl`` ≤ 4; the other lanes copy rotor ``r+nl-1``).
 
     One loop over the commands they need: stage 0 the uncompensated ``q0``, stage 1 method I's,
@@ -333,20 +345,20 @@ def _group(r, nl, R, S, W, O):
             kind = S.mode_kind[mi]
             if ((kind == MODE_NONE and st == 0) or (kind == MODE_I and st == 1)
                     or (kind == MODE_II and S.mode_iter[mi] == st - 1)):
-                _execute(q, U, T, G, R, S, W, O, mi)
+                _execute(q, U, T, G, R, S, W, out, mi)
     return OK
 
 
 @njit(**_J)
-def run_range(lo, hi, R, S, W, O):
-    """Dock the rotors ``lo .. hi-1`` four at a time with the work arrays ``W``: ``R``, ``S``, ``O``
+def run_range(lo, hi, R, S, W, out):
+    """Dock the rotors ``lo .. hi-1`` four at a time with the work arrays ``W``: ``R``, ``S``, ``out``
     are :class:`.args.Rotors`, :class:`.args.Shared`, :class:`.args.Outputs`. Returns a status."""
     if W.x.shape[0] < WIDTH * SYSTEM or W.g.shape[0] < WIDTH * S.pts.shape[0]:
         return WORK_TOO_SMALL
     if lo < hi and S.pts.shape[0] < 2:  # σ divides by n − 1
         return DIVISION_BY_ZERO
     for r in range(lo, hi, WIDTH):
-        status = _group(r, min(WIDTH, hi - r), R, S, W, O)
+        status = _group(r, min(WIDTH, hi - r), R, S, W, out)
         if status != OK:
             return status
     return OK
