@@ -54,10 +54,10 @@ def output_dir(args, name: str):
 
 def compile_note(args, engine: str, options, rig) -> None:
     """Say so, once, when this run will compile the engine (instead of a bar that sits at 0 %)."""
-    from ..simulation.kernel import aot as aot_kernel
+    from ..simulation.kernel import aot
     from ..simulation.engines import compile_pending, resolve_engine
 
-    aot_kernel.ANNOUNCE = not args.quiet  # a note when a run on numba's JIT saves the kernel at its end
+    aot.ANNOUNCE = not args.quiet  # a note when a run on numba's JIT saves the kernel at its end
     try:
         if not args.quiet and resolve_engine(options, engine, rig) == "numba" and compile_pending():
             print("note: compiling the docking engine once (about 20–40 s); later runs load it from the cache",
