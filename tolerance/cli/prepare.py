@@ -54,8 +54,8 @@ def output_dir(args, name: str):
 
 def compile_note(args, engine: str, options, rig) -> None:
     """Say so, once, when this run will compile the engine (instead of a bar that sits at 0 %)."""
-    from ..simulation.kernel import aot
     from ..simulation.engines import compile_pending, resolve_engine
+    from ..simulation.kernel import aot
 
     aot.ANNOUNCE = not args.quiet  # a note when a run on numba's JIT saves the kernel at its end
     try:
