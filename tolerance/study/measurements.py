@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -235,6 +236,21 @@ def _unit_column(frame, base: str, path: Path) -> tuple[str, float]:
     return found[0]
 
 
+class _Sheet(NamedTuple):
+    """A measurement file being read: its path, its table, and how its rows are named and numbered."""
+
+    path: Path
+    frame: object  #: pandas DataFrame
+    label: str  #: "line" or "row"
+    lineno: np.ndarray  #: the file's line (or row) number of each table row
+
+    def rows(self, mask) -> str:
+        return _rows(self.path, [self.lineno[i] for i in np.flatnonzero(np.asarray(mask))])
+
+    def numeric(self, col, valid, unit=None, rule=None):
+        return _numeric(self.frame, col, self.path, self.label, self.lineno, valid, unit, rule=rule)
+
+
 def load_measurements(path, *, n_points: int | None = None, groups=None) -> Measurements:
     """Read and check a measurement file; compute Eq. 18 gaps and Eq. 4 indexes.
 
@@ -253,125 +269,23 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
     if frame.empty:
         raise DataFileError(f"{path}: no data rows")
     frame.columns = [str(c).strip() for c in frame.columns]
-    for col in ("group", "docking", "point"):
-        if col not in frame.columns:
-            raise DataFileError(f"{path}: missing column {col!r} (columns: {_names(frame.columns)})")
-    dup_cols = frame.columns[frame.columns.duplicated()].tolist()
-    if dup_cols:
-        raise DataFileError(f"{path}: duplicate column(s) {_names(dup_cols)}")
-    known = _KNOWN | {f"{b}_{u}" for b in POINT_COLUMNS for u in _LENGTH_UNITS}
-    unknown = [c for c in frame.columns if c not in known and not c.startswith("extra_")]
-    if unknown:
-        raise DataFileError(
-            f"{path}: unknown column(s) {_names(unknown)} (check the spelling; extra information goes in "
-            "columns named extra_<name>, which are carried through unread)"
-        )
+    sheet = _Sheet(path, frame, label, lineno)
+    _check_columns(sheet)
     coords = {}
     for base in POINT_COLUMNS:
         col, factor = _unit_column(frame, base, path)
-        unit = col.rsplit("_", 1)[1]
         valid = tuple(b / factor for b in _COORD_RANGE)
-        coords[base] = _numeric(frame, col, path, label, lineno, valid, unit) * factor
-
-    group = _text(frame["group"])
-    if (group == "").any():
-        rows = [lineno[i] for i in np.flatnonzero((group == "").to_numpy())]
-        raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column group: empty value")
-    if groups is not None:
-        allowed = list(groups)
-        bad = ~group.isin(allowed)
-        if bad.any():
-            rows = [lineno[i] for i in np.flatnonzero(bad.to_numpy())]
-            raise DataFileError(
-                f"{path}: {label} {_rows(path, rows)}: column group: \"{printable(group[bad].iloc[0])}\" is not a mode "
-                f"of the simulation ({', '.join(allowed)})"
-            )
-    docking = _text(frame["docking"])
-    if (docking == "").any():
-        rows = [lineno[i] for i in np.flatnonzero((docking == "").to_numpy())]
-        raise DataFileError(f"{path}: {label} {_rows(path, rows)}: column docking: empty value")
-    rule = f"must be a whole number ≥ 1 and ≤ {_MAX_POINTS}"
-    point = _numeric(frame, "point", path, label, lineno, (1, _MAX_POINTS), rule=rule)
-    wrong = point != np.round(point)
-    if np.any(wrong):
-        i = int(np.flatnonzero(wrong)[0])
-        raise DataFileError(f"{path}: {label} {lineno[i]}: column point: {rule}; got {printable(frame['point'].iloc[i])}")
-    point = point.astype(int)
-
-    key = pd.DataFrame({"group": group, "docking": docking, "point": point})
-    dup = key.duplicated(keep=False).to_numpy()
-    if dup.any():
-        i = int(np.flatnonzero(dup)[0])
-        same = np.flatnonzero(dup & (key["group"] == key["group"].iloc[i]).to_numpy()
-                              & (key["docking"] == key["docking"].iloc[i]).to_numpy()
-                              & (key["point"] == key["point"].iloc[i]).to_numpy())
-        raise DataFileError(
-            f"{path}: {label}s {_rows(path, [lineno[j] for j in same])}: duplicate point {point[i]} of docking "
-            f"{docking.iloc[i]!r} in group {group.iloc[i]!r}"
-        )
-
-    ids = list(dict.fromkeys(zip(group, docking, strict=True)))
-    rows_of: dict[tuple, list[int]] = {k: [] for k in ids}
-    for i, k in enumerate(zip(group, docking, strict=True)):
-        rows_of[k].append(i)
-    n = n_points if n_points is not None else len(rows_of[ids[0]])
-    for k in ids:
-        r = rows_of[k]
-        pts = sorted(point[r])
-        if len(r) != n or pts != list(range(1, n + 1)):
-            missing = sorted(set(range(1, n + 1)) - set(pts))
-            extra = sorted(set(pts) - set(range(1, n + 1)))
-            detail = (f"has {len(r)} points, expected {n}" if len(r) != n else "has the wrong point indices")
-            if missing:
-                detail += f"; missing point(s) {', '.join(map(str, missing[:_MAX_LISTED]))}"
-            if extra:
-                detail += f"; point(s) out of range 1..{n}: {', '.join(map(str, extra[:_MAX_LISTED]))}"
-            raise DataFileError(
-                f"{path}: {label}s {lineno[r[0]]}–{lineno[r[-1]]}: docking {k[1]!r} of group {k[0]!r} {detail}"
-            )
-
-    standoff = np.zeros(len(frame))
-    scol = [c for c in ("standoff_mm", "standoff_um") if c in frame.columns]
-    if len(scol) > 1:
-        raise DataFileError(f"{path}: column standoff given twice ({', '.join(scol)})")
-    if scol:
-        unit = scol[0].rsplit("_", 1)[1]
-        valid = tuple(b / _LENGTH_UNITS[unit] for b in _STANDOFF_RANGE)
-        standoff = _numeric(frame, scol[0], path, label, lineno, valid, unit) * _LENGTH_UNITS[unit]
-    axis = np.tile([0.0, 0.0, 1.0], (len(frame), 1))
-    present = [c for c in _AXIS if c in frame.columns]
-    if present and len(present) != 3:
-        raise DataFileError(f"{path}: give all of {', '.join(_AXIS)} or none; got {', '.join(present)}")
-    if present:
-        axis = np.column_stack([_numeric(frame, c, path, label, lineno, _AXIS_RANGE) for c in _AXIS])
-        norm = np.linalg.norm(axis, axis=1)
-        if np.any(norm == 0):
-            i = int(np.flatnonzero(norm == 0)[0])
-            raise DataFileError(f"{path}: {label} {lineno[i]}: columns fixed_axis_x/_y/_z: zero vector")
-
-    per_docking = {"standoff": standoff, "axis": axis}
-    pose_cols = [c for c in _POSE if c in frame.columns]
-    for c in pose_cols:
-        valid, unit = (_ANGLE_RANGE, "deg") if c.endswith("_deg") else (_COORD_RANGE, "mm")
-        per_docking[c] = _numeric(frame, c, path, label, lineno, valid, unit)
-    for name, values in per_docking.items():
-        for k in ids:
-            r = rows_of[k]
-            v = values[r]
-            diff = np.any(v != v[0], axis=-1) if v.ndim > 1 else v != v[0]
-            if diff.any():
-                j = r[int(np.argmax(diff))]
-                col = {"standoff": scol[0] if scol else "standoff", "axis": "fixed_axis_x/_y/_z"}.get(name, name)
-                raise DataFileError(
-                    f"{path}: {label} {lineno[j]}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
-                    "(a per-docking value must be the same on all its points)"
-                )
+        coords[base] = sheet.numeric(col, valid, col.rsplit("_", 1)[1]) * factor
+    group, docking, point = _keys(sheet, groups)
+    ids, rows_of, n = _dockings(sheet, group, point, zip(group, docking, strict=True), n_points)
+    per_docking, pose_cols = _per_docking_values(sheet, ids, rows_of)
 
     order = np.array([sorted(rows_of[k], key=lambda i: point[i]) for k in ids])  # (D, n)
     qf = np.stack([coords["fixed_x"], coords["fixed_y"], coords["fixed_z"]], axis=-1)[order]
     qw = np.stack([coords["work_x"], coords["work_y"], coords["work_z"]], axis=-1)[order]
     first_row = order[:, 0]
-    gaps = measured_gaps(qf, qw, axis=axis[first_row], standoff=standoff[first_row])
+    standoff = per_docking["standoff"]
+    gaps = measured_gaps(qf, qw, axis=per_docking["axis"][first_row], standoff=standoff[first_row])
     mx, sd = gap_indexes(gaps)
     out = pd.DataFrame({
         "group": [k[0] for k in ids],
@@ -391,3 +305,129 @@ def load_measurements(path, *, n_points: int | None = None, groups=None) -> Meas
         path=str(path), sha256=hashlib.sha256(path.read_bytes()).hexdigest(), comments=comments,
         n_points=n, dockings=out, gaps=gaps,
     )
+
+
+def _check_columns(sheet: _Sheet) -> None:
+    """The key columns are there, once each, and every other column is known or ``extra_<name>``."""
+    path, frame = sheet.path, sheet.frame
+    for col in ("group", "docking", "point"):
+        if col not in frame.columns:
+            raise DataFileError(f"{path}: missing column {col!r} (columns: {_names(frame.columns)})")
+    dup_cols = frame.columns[frame.columns.duplicated()].tolist()
+    if dup_cols:
+        raise DataFileError(f"{path}: duplicate column(s) {_names(dup_cols)}")
+    known = _KNOWN | {f"{b}_{u}" for b in POINT_COLUMNS for u in _LENGTH_UNITS}
+    unknown = [c for c in frame.columns if c not in known and not c.startswith("extra_")]
+    if unknown:
+        raise DataFileError(
+            f"{path}: unknown column(s) {_names(unknown)} (check the spelling; extra information goes in "
+            "columns named extra_<name>, which are carried through unread)"
+        )
+
+
+def _keys(sheet: _Sheet, groups):
+    """``(group, docking, point)`` of every row: groups among ``groups``, no empty names, whole point
+    numbers, no point twice in a docking."""
+    import pandas as pd
+
+    path, frame, label, lineno = sheet
+    group = _text(frame["group"])
+    if (group == "").any():
+        raise DataFileError(f"{path}: {label} {sheet.rows(group == '')}: column group: empty value")
+    if groups is not None:
+        allowed = list(groups)
+        bad = ~group.isin(allowed)
+        if bad.any():
+            raise DataFileError(
+                f"{path}: {label} {sheet.rows(bad)}: column group: \"{printable(group[bad].iloc[0])}\" is not a mode "
+                f"of the simulation ({', '.join(allowed)})"
+            )
+    docking = _text(frame["docking"])
+    if (docking == "").any():
+        raise DataFileError(f"{path}: {label} {sheet.rows(docking == '')}: column docking: empty value")
+    rule = f"must be a whole number ≥ 1 and ≤ {_MAX_POINTS}"
+    point = sheet.numeric("point", (1, _MAX_POINTS), rule=rule)
+    wrong = point != np.round(point)
+    if np.any(wrong):
+        i = int(np.flatnonzero(wrong)[0])
+        raise DataFileError(f"{path}: {label} {lineno[i]}: column point: {rule}; got {printable(frame['point'].iloc[i])}")
+    point = point.astype(int)
+    key = pd.DataFrame({"group": group, "docking": docking, "point": point})
+    dup = key.duplicated(keep=False).to_numpy()
+    if dup.any():
+        i = int(np.flatnonzero(dup)[0])
+        same = (dup & (key["group"] == key["group"].iloc[i]).to_numpy()
+                & (key["docking"] == key["docking"].iloc[i]).to_numpy() & (key["point"] == key["point"].iloc[i]).to_numpy())
+        raise DataFileError(
+            f"{path}: {label}s {sheet.rows(same)}: duplicate point {point[i]} of docking "
+            f"{docking.iloc[i]!r} in group {group.iloc[i]!r}"
+        )
+    return group, docking, point
+
+
+def _dockings(sheet: _Sheet, group, point, keys, n_points):
+    """``(ids, rows_of, n)``: the dockings in file order, the rows of each, and the points per docking;
+    every docking must have exactly the points 1..n."""
+    path, _, label, lineno = sheet
+    rows_of: dict[tuple, list[int]] = {}
+    for i, k in enumerate(keys):
+        rows_of.setdefault(k, []).append(i)
+    ids = list(rows_of)
+    n = n_points if n_points is not None else len(rows_of[ids[0]])
+    for k in ids:
+        r = rows_of[k]
+        pts = sorted(point[r])
+        if len(r) != n or pts != list(range(1, n + 1)):
+            missing = sorted(set(range(1, n + 1)) - set(pts))
+            extra = sorted(set(pts) - set(range(1, n + 1)))
+            detail = (f"has {len(r)} points, expected {n}" if len(r) != n else "has the wrong point indices")
+            if missing:
+                detail += f"; missing point(s) {', '.join(map(str, missing[:_MAX_LISTED]))}"
+            if extra:
+                detail += f"; point(s) out of range 1..{n}: {', '.join(map(str, extra[:_MAX_LISTED]))}"
+            raise DataFileError(
+                f"{path}: {label}s {lineno[r[0]]}–{lineno[r[-1]]}: docking {k[1]!r} of group {k[0]!r} {detail}"
+            )
+    return ids, rows_of, n
+
+
+def _per_docking_values(sheet: _Sheet, ids, rows_of):
+    """``({name: per-row values}, pose columns)``: the stand-off, the fixed part's axis and the pose
+    columns, each the same on every point of a docking."""
+    path, frame, label, lineno = sheet
+    standoff = np.zeros(len(frame))
+    scol = [c for c in ("standoff_mm", "standoff_um") if c in frame.columns]
+    if len(scol) > 1:
+        raise DataFileError(f"{path}: column standoff given twice ({', '.join(scol)})")
+    if scol:
+        unit = scol[0].rsplit("_", 1)[1]
+        valid = tuple(b / _LENGTH_UNITS[unit] for b in _STANDOFF_RANGE)
+        standoff = sheet.numeric(scol[0], valid, unit) * _LENGTH_UNITS[unit]
+    axis = np.tile([0.0, 0.0, 1.0], (len(frame), 1))
+    present = [c for c in _AXIS if c in frame.columns]
+    if present and len(present) != 3:
+        raise DataFileError(f"{path}: give all of {', '.join(_AXIS)} or none; got {', '.join(present)}")
+    if present:
+        axis = np.column_stack([sheet.numeric(c, _AXIS_RANGE) for c in _AXIS])
+        norm = np.linalg.norm(axis, axis=1)
+        if np.any(norm == 0):
+            i = int(np.flatnonzero(norm == 0)[0])
+            raise DataFileError(f"{path}: {label} {lineno[i]}: columns fixed_axis_x/_y/_z: zero vector")
+    per_docking = {"standoff": standoff, "axis": axis}
+    pose_cols = [c for c in _POSE if c in frame.columns]
+    for c in pose_cols:
+        valid, unit = (_ANGLE_RANGE, "deg") if c.endswith("_deg") else (_COORD_RANGE, "mm")
+        per_docking[c] = sheet.numeric(c, valid, unit)
+    for name, values in per_docking.items():
+        for k in ids:
+            r = rows_of[k]
+            v = values[r]
+            diff = np.any(v != v[0], axis=-1) if v.ndim > 1 else v != v[0]
+            if diff.any():
+                j = r[int(np.argmax(diff))]
+                col = {"standoff": scol[0] if scol else "standoff", "axis": "fixed_axis_x/_y/_z"}.get(name, name)
+                raise DataFileError(
+                    f"{path}: {label} {lineno[j]}: column {col}: differs within docking {k[1]!r} of group {k[0]!r} "
+                    "(a per-docking value must be the same on all its points)"
+                )
+    return per_docking, pose_cols
