@@ -406,3 +406,26 @@ def test_an_answer_that_is_not_dask_is_named_as_such(server):
 
     with pytest.raises(ClusterError, match="something answered there but not as a Dask scheduler"):
         open_backend(cluster=f"tcp://127.0.0.1:{server.port}", connect_timeout=2.0)
+
+
+def test_finalizers_cut_short_by_an_interrupt_print_nothing_after_its_line(tmp_path):
+    """An object whose finalizer fails at exit because an interrupt cut its work short (as an LLVM
+    module of a stopped compile can) adds no "Exception ignored" traceback after the one line."""
+    script = tmp_path / "cut_short.py"
+    script.write_text(
+        "import argparse, sys\n"
+        "from tolerance.cli import app\n"
+        "class CutShort:\n"
+        "    def __del__(self):\n"
+        "        raise RuntimeError('finalizer of a half-built object')\n"
+        "def command(args):\n"
+        "    global held\n"
+        "    held = CutShort()\n"
+        "    raise KeyboardInterrupt\n"
+        "parser = argparse.ArgumentParser()\n"
+        "parser.set_defaults(func=command, debug=False)\n"
+        "app.build_parser = lambda: parser\n"
+        "sys.exit(app.main([]))\n"
+    )
+    p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert (p.returncode, p.stderr) == (130, "interrupted; no results folder was written\n")

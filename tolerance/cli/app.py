@@ -29,9 +29,11 @@ def main(argv=None) -> int:
             args.exit_stack = stack
             return args.func(args)
     except Terminated as exc:
+        _quiet_teardown()
         print(f"{exc.word}; no results folder was written", file=sys.stderr)
         return exc.exit_status
     except KeyboardInterrupt:
+        _quiet_teardown()
         print("interrupted; no results folder was written", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): the results are written
@@ -45,6 +47,14 @@ def main(argv=None) -> int:
             raise
         print(f"error: {one_line(_set_named(args, exc))}", file=sys.stderr)
         return 1
+
+
+def _quiet_teardown() -> None:
+    """After an interrupt has been cleaned up and said in one line, the objects it cut short (an
+    LLVM module of a compile that was stopped half-way, say) may fail in their finalizers as the
+    interpreter exits; Python reports that as "Exception ignored in …" with a traceback. Nothing
+    in it is the user's to act on, so from here on such reports are dropped."""
+    sys.unraisablehook = lambda unraisable: None
 
 
 def _set_named(args, exc: BaseException) -> BaseException:
