@@ -290,14 +290,14 @@ def test_the_same_on_a_dask_cluster(small_run, one_process, tmp_path):
 ])
 def test_cluster_errors_are_one_line_before_any_work(small_run, tmp_path, monkeypatch, capsys, cluster, workers,
                                                      says):
-    from tolerance.analysis.allocation import rig_study
+    from tolerance.analysis.allocation import rig_optimise
     from tolerance.simulation import backends
 
     def no_work(*a, **k):
         raise AssertionError("the allocation started")
 
     monkeypatch.setattr(backends, "CONNECT_TIMEOUT", 1.0)
-    monkeypatch.setattr(rig_study, "allocate", no_work)
+    monkeypatch.setattr(rig_optimise, "allocate", no_work)
     p, _, _ = small_run
     out = tmp_path / "o"
     argv = ["allocate", str(p), "-o", str(out), "--no-progress", "--cluster", cluster]

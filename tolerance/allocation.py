@@ -5,7 +5,9 @@ from .analysis.allocation import (
     AllocationResult,
     AllocationSettings,
     Baseline,
+    Convergence,
     Cost,
+    Drawing,
     InfeasibleRequirementError,
     Input,
     OutputCheck,
@@ -20,6 +22,7 @@ from .analysis.allocation import (
 )
 
 __all__ = [
-    "Cost", "Input", "Requirement", "allocate", "tradeoff", "uniform_scaling", "verify", "crn_rate", "crn_std",
-    "AllocationResult", "AllocationSettings", "Baseline", "Verification", "OutputCheck", "AllocationError", "InfeasibleRequirementError",
+    "Cost", "Input", "Requirement", "Drawing", "allocate", "tradeoff", "uniform_scaling", "verify", "crn_rate", "crn_std",
+    "AllocationResult", "AllocationSettings", "Baseline", "Convergence", "Verification", "OutputCheck", "AllocationError",
+    "InfeasibleRequirementError",
 ]

@@ -1,4 +1,6 @@
-"""Figures of an allocation report: the cost/target trade-off, the contributors, the change per variable."""
+"""Figures of an allocation report: the cost/target trade-off, its Pareto front, the contributors, the change
+per variable. Colours mean modes only (:func:`~.plotting.mode_color`); other series are told apart by
+greys, hatches and markers, and every caption says which."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ import numpy as np
 
 from .plotting import figure, grid, mode_color, style
 
-__all__ = ["tradeoff_curves", "contributors", "tolerance_changes"]
+__all__ = ["tradeoff_curves", "contributors", "tolerance_changes", "pareto_front"]
 
 
 def _geomean_ratio(point: dict, variables: list[dict], prefix: tuple[str, ...]) -> float | None:
@@ -57,7 +59,10 @@ def contributors(alloc: dict, top: int = 12):
     fig = figure(170, 12 + 5.2 * top * len(modes) / max(1, len(modes)) + 8)
     axes = grid(fig, 1, len(modes), left=44.0, wgap=46.0, top=6.0, bottom=12.0).ravel()
     for ax, mode in zip(axes, modes, strict=True):
-        items = sorted(per[mode].items(), key=lambda kv: -kv[1])[:top][::-1]
+        fixed = [kv for kv in per[mode].items() if kv[0].startswith("fixed part")]
+        rest = sorted((kv for kv in per[mode].items() if not kv[0].startswith("fixed part")), key=lambda kv: -kv[1])
+        items = (rest[:top - len(fixed)] + fixed)[::-1] if fixed else rest[:top][::-1]  # the fixed part always drawn
+        items = sorted(items, key=lambda kv: kv[1])
         names = [k for k, _ in items]
         vals = np.array([v for _, v in items])
         colors = ["#bdbdbd" if n.startswith("fixed part") else "#525252" for n in names]  # greys: colours mean modes
@@ -80,10 +85,11 @@ def tolerance_changes(alloc: dict):
     ratio = np.array([v["allocated"] / v["start"] for v in var])
     x = np.arange(len(var))
     colors = ["#525252" if r >= 1 else "#bdbdbd" for r in ratio]  # greys and hatches: colours mean modes
-    ax.bar(x, ratio, color=colors, hatch=["" if r >= 1 else "////" for r in ratio], edgecolor="white",
-           linewidth=0.5, width=0.7, bottom=0)
-    at_bound = [i for i, v in enumerate(var)  # the optimiser's last feasibility step may end a hair inside
-                if any(abs(v["allocated"] - b) <= 1e-3 * max(1e-12, b) for b in v["bounds"])]
+    ax.bar(x, ratio - 1.0, color=colors, hatch=["" if r >= 1 else "////" for r in ratio], edgecolor="0.35",
+           linewidth=0.4, width=0.7, bottom=1.0)  # from 1: looser up, tighter down
+    ax.set_ylim(min(0.8, float(ratio.min()) / 1.3), max(1.25, float(ratio.max()) * 1.3))
+    at_bound = [i for i, v in enumerate(var) if v.get("at_bound")] if any("at_bound" in v for v in var) else [
+        i for i, v in enumerate(var) if any(abs(v["allocated"] - b) <= 1e-3 * max(1e-12, b) for b in v["bounds"])]
     ax.plot(at_bound, ratio[at_bound], linestyle="none", marker="v", color="black", markersize=3.5,
             label="at a bound")
     ax.set_yscale("log")
@@ -92,4 +98,35 @@ def tolerance_changes(alloc: dict):
     ax.set_ylabel("allocated / start tolerance", fontsize=8)
     ax.legend(fontsize=7, frameon=False, loc="upper left")
     style(ax, numeric_x=False, numeric_y=False)
+    return fig
+
+
+def pareto_front(alloc: dict):
+    """Least cost against the target, every mode: Pareto-optimal points filled, dominated ones open, points
+    their verification does not show crossed, the main allocation starred."""
+    pts = [p for p in alloc["tradeoff"] if p["feasible"] and p.get("cost") is not None]
+    fig = figure(170, 70)
+    ax = grid(fig, 1, 1, top=6.0, left=16.0, right=40.0)[0, 0]
+    for mode in dict.fromkeys(p["mode"] for p in alloc["tradeoff"]):
+        color = mode_color(mode)
+        row = sorted((p for p in pts if p["mode"] == mode), key=lambda p: p["target"])
+        x = [100 * p["target"] for p in row]
+        ax.plot(x, [p["cost"] for p in row], color=color, linewidth=1.0, label=mode)
+        for p in row:
+            filled = bool(p.get("pareto"))
+            ax.plot([100 * p["target"]], [p["cost"]], marker="o", markersize=5, color=color,
+                    markerfacecolor=color if filled else "white", linestyle="none")
+            if not p["passed"]:
+                ax.plot([100 * p["target"]], [p["cost"]], marker="x", color="black", markersize=6, linestyle="none")
+            if p.get("headline"):
+                ax.plot([100 * p["target"]], [p["cost"]], marker="*", color="black", markersize=9, linestyle="none")
+    front = sorted((p for p in pts if p.get("pareto")), key=lambda p: p["target"])
+    if front:
+        ax.step([100 * p["target"] for p in front], [p["cost"] for p in front], where="post", color="0.5",
+                linewidth=0.8, linestyle=":", label="Pareto front")
+    ax.set_xlabel("target qualified rate (%)", fontsize=8)
+    ax.set_ylabel(f"least cost ({alloc.get('cost_unit', 'cost units')})", fontsize=8)
+    ax.legend(fontsize=7, frameon=False, loc="upper left", bbox_to_anchor=(1.02, 1.0), title="mode",
+              title_fontsize=7)
+    style(ax)
     return fig

@@ -24,7 +24,8 @@ MAX_SAMPLES = RUN_SAMPLES.hi
 #: ``samples = "auto"``: the number of rotors is chosen by the adaptive procedure (methods §6.6).
 AUTO = "auto"
 
-__all__ = ["Study", "AdaptiveSpec", "AUTO", "SensitivitySpec", "SensitivityInputSpec", "ValidationSpec", "AllocationSpec", "AllocationVariable"]
+__all__ = ["Study", "AdaptiveSpec", "AUTO", "SensitivitySpec", "SensitivityInputSpec", "ValidationSpec", "AllocationSpec", "AllocationVariable",
+           "AllocationDrawing"]
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,16 @@ class AllocationVariable:
 
 
 @dataclass(frozen=True)
+class AllocationDrawing:
+    """The ``[allocation.drawing]`` table: round the allocated tolerances to drawing values, ISO 3
+    preferred numbers of ``series`` or multiples of a step per unit (``steps``: (unit, step) pairs,
+    at most one unit per kind, length or angle)."""
+
+    series: str | None = None
+    steps: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class AllocationSpec:
     """The ``[allocation]`` table (docs/allocation.md)."""
 
@@ -125,8 +136,11 @@ class AllocationSpec:
     tradeoff_targets: tuple[float, ...] = (0.90, 0.95, 0.99, 0.995)
     tradeoff_modes: tuple[str, ...] = ("none", "I", "II-2")
     maxiter: int = 40
+    restarts: int = 2
     seed: int | None = None
     cost_note: str = ""
+    cost_unit: str = "cost units"
+    drawing: AllocationDrawing | None = None
 
 
 @dataclass(frozen=True, eq=False)

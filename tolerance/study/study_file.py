@@ -35,6 +35,7 @@ from .spec import (
     AUTO,
     MAX_SAMPLES,
     AdaptiveSpec,
+    AllocationDrawing,
     AllocationSpec,
     AllocationVariable,
     SensitivityInputSpec,
@@ -293,6 +294,26 @@ class _AllocVariable(Strict):
         return self
 
 
+#: ISO 3 series of preferred numbers a drawing may round to (tolerance.analysis.allocation.drawing.SERIES).
+_SERIES = Literal["R5", "R10", "R20", "R40"]
+
+
+class _AllocDrawing(Strict):
+    series: _SERIES | None = None
+    steps: dict[_ALLOC_UNITS, _b(gt=0, le=MAX_COST)] | None = None
+
+    @model_validator(mode="after")
+    def _one_rule(self):
+        if (self.series is None) == (self.steps is None):
+            raise ValueError('give either series = "R5", "R10", "R20" or "R40" (ISO 3 preferred numbers) or steps = '
+                             '{ um = …, arcsec = … } (a rounding step per unit), not both and not neither')
+        kinds = [UNITS[u][0] for u in self.steps or {}]
+        twice = sorted({k for k in kinds if kinds.count(k) > 1})
+        if twice:
+            raise ValueError(f"steps gives more than one unit for the {' and '.join(twice)}s; give one step per kind")
+        return self
+
+
 class _Allocation(Strict):
     method: Literal["monte_carlo"] = "monte_carlo"  # max(Δ) has a kink at zero error: no linear method for the rig
     modes: list[str] = Field(default=["II-2"], min_length=1)
@@ -305,8 +326,11 @@ class _Allocation(Strict):
     tradeoff_targets: list[_FRACTION] = [0.90, 0.95, 0.99, 0.995]
     tradeoff_modes: list[str] = ["none", "I", "II-2"]
     maxiter: _b(ge=1, le=10_000, integer=True) = 40
+    restarts: _b(ge=0, le=100, integer=True) = 2
     seed: _SEED | None = None
     cost_note: schema.text(limits.NOTE) = ""
+    cost_unit: schema.text(limits.NAME, min_length=1) = "cost units"
+    drawing: _AllocDrawing | None = None
     variables: list[_AllocVariable] = Field(min_length=1)
 
     _modes = field_validator("modes")(classmethod(lambda cls, v: _check_modes(v)))
@@ -524,5 +548,9 @@ def _allocation_spec(table) -> AllocationSpec | None:
         return None
     variables = tuple(AllocationVariable(**{k: tuple(v) if isinstance(v, list) else v for k, v in var.model_dump().items()})
                       for var in table.variables)
-    fields = {k: v for k, v in _plain(table).items() if k != "variables"}
-    return AllocationSpec(variables=variables, **fields)
+    fields = {k: v for k, v in _plain(table).items() if k not in ("variables", "drawing")}
+    drawing = None
+    if table.drawing is not None:
+        drawing = AllocationDrawing(series=table.drawing.series,
+                                    steps=tuple((table.drawing.steps or {}).items()))
+    return AllocationSpec(variables=variables, drawing=drawing, **fields)

@@ -1,8 +1,14 @@
-"""The entry points: :func:`allocate` and the trade-off curve :func:`tradeoff`."""
+"""The entry points: :func:`allocate` and the trade-off curve :func:`tradeoff`.
+
+An allocation is: solve (the linear methods, or the CRN optimiser with its restarts,
+:mod:`.convergence`), round the solution to drawing values if asked (:mod:`.drawing`), say why each
+variable that ends at a bound is there and which constraints bind (:mod:`.binding`, at the solution
+before rounding), then compute the baseline and verify the result on fresh rows (:mod:`.verify`).
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -10,10 +16,14 @@ from ...errors import AllocationArgumentError, AllocationError, InfeasibleRequir
 from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES
 from ...simulation.execution import ExecutionOptions
 from .baseline import crn_baseline, linear_baseline
+from .binding import bound_analysis, crn_gradient, linear_gradient
+from .convergence import EXACT, Convergence
+from .drawing import drawings_for, round_to_drawing
 from .inputs import check_requirement
 from .linear import linear_constraint, solve_linear
 from .model import linearise
 from .montecarlo import CRN, DEFAULT_SAMPLES, crn_target, optimise_crn
+from .nonconforming import resolve_nan_policy
 from .problem import build_problem
 from .result import AllocationResult
 from .sampling import resolve_seed, verification_seed
@@ -49,10 +59,12 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     ``seed`` (None: a fresh one, recorded) makes the CRN draws; the verification
     (``verify``; ``verify_samples`` fresh rows) uses ``settings.verify_seed``, by default
     derived from ``seed``. ``settings`` (:class:`~.settings.AllocationSettings`) holds the
-    rest: the optimiser's ``start``, ``margin`` and ``maxiter``, the ``baseline`` (the
-    cheapest uniform scaling, computed by default), ``on_infeasible`` (``"raise"`` an
+    rest: the optimiser's ``start``, ``margin``, ``maxiter`` and ``restarts``, the ``baseline``
+    (the cheapest uniform scaling, computed by default), ``on_infeasible`` (``"raise"`` an
     :class:`~tolerance.errors.InfeasibleRequirementError` by default, or ``"return"`` a
-    result with ``feasible=False``), input names held ``fixed`` and the rows per model call.
+    result with ``feasible=False``), input names held ``fixed``, ``nan_policy`` (a NaN or inf
+    output is a nonconforming assembly, by default for a requirement with limits, or an error),
+    the ``drawing`` values to round to and the rows per model call.
 
     Where the verification's model evaluations run (docs/cluster.md): ``execution``
     (:class:`~tolerance.simulation.execution.ExecutionOptions`): ``workers`` local processes,
@@ -73,82 +85,153 @@ def allocate(model, inputs, requirement, method: str = "rss", *, samples: int = 
     samples = CRN_SAMPLES.check("samples", samples, AllocationArgumentError)
     verify_samples = VERIFY_SAMPLES.check("verify_samples", verify_samples, AllocationArgumentError)
     problem = build_problem(inputs, settings.fixed)
-    seed = resolve_seed(seed)
-    vseed = verification_seed(seed) if settings.verify_seed is None else resolve_seed(settings.verify_seed)
+    job = _Job(method=method, samples=samples, seed=resolve_seed(seed), verify=verify, verify_samples=verify_samples,
+               vseed=0, nan_policy=resolve_nan_policy(settings.nan_policy, req),
+               drawings=tuple(drawings_for(problem, settings.drawing)))
+    job = replace(job, vseed=verification_seed(job.seed) if settings.verify_seed is None
+                  else resolve_seed(settings.verify_seed))
     with execution.opened() as backend:  # reached before any work
         check_sendable(worker_model(model), backend if verify else None)
-        return _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, settings, backend)
+        return _allocate(model, problem, req, job, settings, backend)
 
 
-def _allocate(model, problem, req, method, samples, seed, verify, verify_samples, vseed, settings: AllocationSettings,
-              backend) -> AllocationResult:
-    """:func:`allocate` of a built problem, its verification on ``backend``."""
-    chunk, start, margin = settings.chunk, settings.start, settings.margin
-    lin = linearise(model, problem)
-    notes: list[str] = []
-    feasible, best, base = True, None, None
-    target = how = crn_measure = used_samples = None
-    evaluations = 1
+@dataclass(frozen=True)
+class _Job:
+    """What one allocation is asked besides its model, problem and settings (checked)."""
+
+    method: str
+    samples: int
+    seed: int
+    verify: bool
+    verify_samples: int
+    vseed: int
+    nan_policy: str
+    drawings: tuple
+
+
+@dataclass
+class _Solved:
+    """A solution and what it was found with: the constraint g(x) (m,) and its derivatives."""
+
+    x: np.ndarray
+    solver: str
+    convergence: Convergence
+    notes: list
+    g: object = None  #: x -> (m,) constraint values (≥ 0: met)
+    gradient: object = None  #: x -> (G, se) of g in log-tolerance
+    crn: CRN | None = None
+    lc: object = None
+    target: float | None = None
+    how: str | None = None
+
+
+def _start(problem, lin, req, start: str, notes: list) -> np.ndarray:
+    """Where the Monte Carlo optimiser starts."""
+    if isinstance(start, tuple):  # a warm start: {design variable: tolerance}
+        x = np.asarray(problem.var_start, dtype=float).copy()
+        for name, value in start:
+            if name not in problem.var_names:
+                raise AllocationError(f"start: {name!r} is not a design variable; they are {', '.join(problem.var_names)}")
+            v = problem.var_names.index(name)
+            if not (value > 0 and np.isfinite(value)):
+                raise AllocationError(f"start: {name!r}: a tolerance must be finite and > 0; got {value!r}")
+            x[v] = min(max(value, problem.lower[v]), problem.search_upper[v])
+        notes.append("started from given tolerances")
+        return x
+    if start == "given":
+        notes.append("started from the start tolerances")
+        return np.asarray(problem.var_start, dtype=float)
+    if start == "upper":
+        notes.append("started from the upper bounds (the loosest tolerances allowed)")
+        return np.asarray(problem.search_upper, dtype=float)
     try:
-        if method in ("rss", "worst_case"):
-            lc = None
-            lc = linear_constraint(problem, lin, req, method)
-            sol = solve_linear(problem, lc)
-            x, solver, iterations = sol.x, sol.solver, sol.iterations
-            if sol.note:
-                notes.append(sol.note)
-        else:
-            crn = CRN(model, problem, req, lin.y0, samples=samples, seed=seed, chunk=chunk)
-            used_samples = crn.samples
-            if start == "given":
-                x_start = np.asarray(problem.var_start, dtype=float)
-                notes.append("started from the start tolerances")
-            elif start == "upper":
-                x_start = np.asarray(problem.search_upper, dtype=float)
-                notes.append("started from the upper bounds (the loosest tolerances allowed)")
-            else:
-                try:
-                    x_start = solve_linear(problem, linear_constraint(problem, lin, req, "rss")).x
-                except AllocationError as e:
-                    x_start = np.asarray(problem.var_start, dtype=float)
-                    notes.append(f"started from the start tolerances (the RSS answer does not exist: {e})")
-            target, how = crn_target(crn, problem.tolerances(x_start), margin, verify_samples)
-            sol = optimise_crn(crn, target, x_start, maxiter=settings.maxiter)
-            x, solver, iterations = sol.x, "crn slsqp", sol.iterations
-            evaluations += sol.evaluations
-            m = sol.measure
-            crn_measure = float(m[0]) if lin.single else tuple(float(v) for v in m)
-            if sol.note:
-                notes.append(sol.note)
+        return solve_linear(problem, linear_constraint(problem, lin, req, "rss")).x
+    except AllocationError as e:
+        notes.append(f"started from the start tolerances (the RSS answer does not exist: {e})")
+        return np.asarray(problem.var_start, dtype=float)
+
+
+def _solve(model, problem, lin, req, job: _Job, settings: AllocationSettings) -> _Solved:
+    """The method's solution (InfeasibleRequirementError when the bounds cannot meet it)."""
+    notes: list[str] = []
+    if job.method in ("rss", "worst_case"):
+        lc = linear_constraint(problem, lin, req, job.method)
+        sol = solve_linear(problem, lc)
+        if sol.note:
+            notes.append(sol.note)
+        conv = (Convergence.exact(sol.solver, sol.iterations) if sol.solver in EXACT else
+                Convergence(converged=not sol.note, criterion="" if sol.note else "slsqp", status=None,
+                            message=sol.note.removeprefix("SLSQP: "), iterations=sol.iterations))
+        return _Solved(sol.x, sol.solver, conv, notes, g=lambda x: 1.0 - lc.total(x) / lc.limit,
+                       gradient=lambda x: linear_gradient(lc, x), lc=lc)
+    crn = CRN(model, problem, req, lin.y0, samples=job.samples, seed=job.seed, chunk=settings.chunk,
+              nan_policy=job.nan_policy)
+    x_start = _start(problem, lin, req, settings.start, notes)
+    target, how = crn_target(crn, problem.tolerances(x_start), settings.margin, job.verify_samples)
+    sol = optimise_crn(crn, target, x_start, maxiter=settings.maxiter, restarts=settings.restarts)
+    return _Solved(sol.x, "crn slsqp", sol.convergence, notes,
+                   g=lambda x: crn.constraint(problem.tolerances(x), target),
+                   gradient=lambda x: crn_gradient(crn, target, x), crn=crn, target=target, how=how)
+
+
+def _allocate(model, problem, req, job: _Job, settings: AllocationSettings, backend) -> AllocationResult:
+    """:func:`allocate` of a built problem, its verification on ``backend``."""
+    lin = linearise(model, problem)
+    feasible, best, base, drawing, reasons, states = True, None, None, None, (), ()
+    try:
+        sol = _solve(model, problem, lin, req, job, settings)
     except InfeasibleRequirementError as e:
         if settings.on_infeasible in (None, "raise"):
             raise
-        x, solver, iterations = np.asarray(problem.lower, dtype=float), "none", 0
+        sol = _Solved(np.asarray(problem.lower, dtype=float), "none",
+                      Convergence(False, "", None, "infeasible", 0), [str(e)])
         feasible, best = False, e.best
-        notes.append(str(e))
+    x = sol.x
+    if sol.g is not None:
+        G, se = sol.gradient(x)
+        reasons, states = bound_analysis(problem, x, G, se, np.asarray(sol.g(x)),
+                                         upper=problem.search_upper if sol.crn is not None else problem.upper)
+        if any(d is not None for d in job.drawings):
+            x, drawing = round_to_drawing(problem, x, sol.g, job.drawings)
+            if drawing.note:
+                sol.notes.append(drawing.note)
+    evaluations = 1 + (sol.crn.evaluations if sol.crn is not None else 0)  # the optimiser's, rounding included
     if settings.baseline:
-        if method == "monte_carlo" and target is not None:
-            base = crn_baseline(crn, target)
-        elif method != "monte_carlo" and lc is not None:
-            base = linear_baseline(problem, lc)
+        if sol.crn is not None:
+            base = crn_baseline(sol.crn, sol.target)
+        elif sol.lc is not None:
+            base = linear_baseline(problem, sol.lc)
     t = problem.tolerances(x)
+    crn_measure = nonconforming = None
+    if sol.crn is not None:
+        crn_measure = _per_output(sol.crn.measure(t), lin.single)
+        if job.nan_policy == "nonconforming":
+            nonconforming = _per_output(sol.crn.nonconforming(t), lin.single, int)
     verified = None
-    if verify:
-        verified = verify_tolerances(model, problem, req, t, samples=verify_samples, seed=vseed, chunk=chunk,
-                                     backend=backend)
+    if job.verify:
+        verified = verify_tolerances(model, problem, req, t, samples=job.verify_samples, seed=job.vseed,
+                                     chunk=settings.chunk, backend=backend, nan_policy=job.nan_policy)
     roles = tuple("fixed" if problem.var_of[i] < 0 else (f"group {inp.group}" if inp.group else "design")
                   for i, inp in enumerate(problem.inputs))
-    y0 = float(lin.y0[0]) if lin.single else tuple(float(v) for v in lin.y0)
     return AllocationResult(
-        method=method, solver=solver, requirement=req, inputs=problem.inputs, roles=roles,
+        method=job.method, solver=sol.solver, requirement=req, inputs=problem.inputs, roles=roles,
         values=tuple(float(v) for v in t), input_costs=tuple(problem.input_costs(t)),
-        cost=problem.cost(x), start_cost=problem.cost(problem.var_start), iterations=int(iterations),
-        evaluations=int(evaluations), feasible=feasible, best_reachable=best, baseline=base,
-        sensitivity_values=_per_input(np.asarray(lin.A), lin.single),
+        cost=problem.cost(x), start_cost=problem.cost(problem.var_start), iterations=int(sol.convergence.iterations),
+        evaluations=evaluations, feasible=feasible, best_reachable=best,
+        baseline=base, sensitivity_values=_per_input(np.asarray(lin.A), lin.single),
         contribution_values=_contributions(np.asarray(lin.A), problem.sigma(t), lin.single),
-        nominal_output=y0, linearisation=lin.source, seed=seed, samples=used_samples, target=target, margin=how,
-        crn_measure=crn_measure, verified=verified, notes=tuple(notes),
+        nominal_output=_per_output(lin.y0, lin.single), linearisation=lin.source, seed=job.seed,
+        samples=None if sol.crn is None else sol.crn.samples, target=sol.target, margin=sol.how,
+        crn_measure=crn_measure, verified=verified, notes=tuple(sol.notes), convergence=sol.convergence,
+        bound_reasons=reasons, constraints=states, drawing=drawing, nan_policy=job.nan_policy,
+        nonconforming=nonconforming,
     )
+
+
+def _per_output(values, single: bool, kind=float):
+    """A float (one-output model) or a tuple per output column."""
+    values = np.asarray(values)
+    return kind(values[0]) if single else tuple(kind(v) for v in values)
 
 
 def tradeoff(model, inputs, requirement, targets=(0.9, 0.95, 0.99), method: str = "monte_carlo", **options):

@@ -23,6 +23,7 @@ from .inputs import check_requirement
 from .linear import linear_constraint
 from .model import linearise
 from .montecarlo import CRN, DEFAULT_SAMPLES, crn_target, feasible_scale
+from .nonconforming import resolve_nan_policy
 from .problem import build_problem
 from .sampling import resolve_seed
 from .verify import DEFAULT_VERIFY_SAMPLES
@@ -108,8 +109,9 @@ def crn_baseline(crn, target: float) -> Baseline:
 
 
 def uniform_scaling(model, inputs, requirement, method: str = "rss", *, samples: int | None = None, seed=None,
-                    verify_samples: int | None = None, margin="auto", fixed=()) -> Baseline:
-    """The baseline alone (see the module docstring); arguments as for :func:`allocate`.
+                    verify_samples: int | None = None, margin="auto", fixed=(), nan_policy: str | None = None) -> Baseline:
+    """The baseline alone (see the module docstring); arguments as for :func:`allocate` (``nan_policy`` as
+    its ``settings.nan_policy``).
 
     For ``monte_carlo`` the std margin uses the kurtosis at the start tolerances
     (:func:`allocate` uses the RSS answer), so the two may differ slightly for std_max.
@@ -119,6 +121,7 @@ def uniform_scaling(model, inputs, requirement, method: str = "rss", *, samples:
     lin = linearise(model, problem)
     if method in ("rss", "worst_case"):
         return linear_baseline(problem, linear_constraint(problem, lin, req, method))
-    crn = CRN(model, problem, req, lin.y0, samples=samples or DEFAULT_SAMPLES, seed=resolve_seed(seed))
+    crn = CRN(model, problem, req, lin.y0, samples=samples or DEFAULT_SAMPLES, seed=resolve_seed(seed),
+              nan_policy=resolve_nan_policy(nan_policy, req))
     target, _ = crn_target(crn, problem.tolerances(problem.var_start), margin, verify_samples or DEFAULT_VERIFY_SAMPLES)
     return crn_baseline(crn, target)

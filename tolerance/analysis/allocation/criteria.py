@@ -2,9 +2,11 @@
 
 On samples Y (N, m), per column:
 
-* ``inside_fraction``: the fraction of rows in [lower, upper];
+* ``inside_fraction``: the fraction of rows in [lower, upper] (a NaN or inf row is outside);
 * ``exceedance``: the normalised exceedance d = max((Y − U)/w, (L − Y)/w) (d ≤ 0 inside),
-  w = U − L (two-sided) or |limit − y0| (one-sided; y0 the nominal output);
+  w = U − L (two-sided) or |limit − y0| (one-sided; y0 the nominal output); a NaN or inf row
+  (a nonconforming assembly, :mod:`.nonconforming`) gets d = max(1, the column's largest finite d),
+  so it ranks above every finite row and the quantile stays finite;
 * ``smooth_quantile``: the Harrell–Davis quantile of d (a Beta-weighted mean of the
   order statistics, smooth in the tolerances; the CRN optimiser's rate constraint is
   "the q-quantile of d ≤ 0").
@@ -38,8 +40,8 @@ __all__ = ["inside_fraction", "exceedance_scale", "exceedance", "hd_weights", "s
 
 
 def inside_fraction(Y: np.ndarray, req) -> np.ndarray:
-    """(m,) fraction of rows of Y (N, m) inside the limits."""
-    ok = np.ones(Y.shape, dtype=bool)
+    """(m,) fraction of rows of Y (N, m) inside the limits (NaN and inf rows are outside)."""
+    ok = np.isfinite(Y)
     if req.lower is not None:
         ok &= Y >= req.lower
     if req.upper is not None:
@@ -64,7 +66,13 @@ def exceedance(Y: np.ndarray, req, w: np.ndarray) -> np.ndarray:
         parts.append((Y - req.upper) / w)
     if req.lower is not None:
         parts.append((req.lower - Y) / w)
-    return parts[0] if len(parts) == 1 else np.maximum(parts[0], parts[1])
+    d = parts[0] if len(parts) == 1 else np.maximum(parts[0], parts[1])
+    bad = ~np.isfinite(Y)
+    if bad.any():  # nonconforming rows: above every finite row, at a finite value
+        d = np.array(d, dtype=float)
+        finite = np.where(bad, -np.inf, d)
+        d[bad] = np.broadcast_to(np.maximum(1.0, finite.max(axis=0)), d.shape)[bad]
+    return d
 
 
 @functools.lru_cache(maxsize=16)

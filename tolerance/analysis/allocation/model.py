@@ -3,7 +3,9 @@
 A model is a callable ``model(X)``: ``X`` is an (N, D) float array of input values
 (nominal + deviation) in the order of the inputs, and the result is (N,) or (N, m)
 (m output columns; the requirement holds for each). Internally outputs are always
-(N, m). Optionally ``model.gradient(x0)`` gives the sensitivities at the nominal,
+(N, m). A NaN or inf output is an error, or, with ``nan_policy="nonconforming"``
+(:mod:`.nonconforming`), a failed assembly; at the nominal it is always an error.
+Optionally ``model.gradient(x0)`` gives the sensitivities at the nominal,
 (D,) or (m, D); otherwise they are central finite differences with the step
 ``FD_STEP`` × each input's start tolerance.
 """
@@ -39,9 +41,10 @@ def call_model(model, X: np.ndarray):
         raise AllocationError(f"the model fails on {X.shape[0]:,} rows: {raised(exc)}") from exc
 
 
-def evaluate(model, X: np.ndarray, names, *, columns: int | None = None) -> np.ndarray:
-    """``model(X)`` as an (N, m) float array; AllocationError on a wrong shape or NaN/inf."""
-    return check_output(call_model(model, X), X, names, columns=columns)
+def evaluate(model, X: np.ndarray, names, *, columns: int | None = None, nan_policy: str = "raise") -> np.ndarray:
+    """``model(X)`` as an (N, m) float array; AllocationError on a wrong shape, or on NaN/inf unless
+    ``nan_policy`` is ``"nonconforming"`` (:mod:`.nonconforming`)."""
+    return check_output(call_model(model, X), X, names, columns=columns, nan_policy=nan_policy)
 
 
 def _real_array(Y, what: str) -> np.ndarray:
@@ -59,7 +62,7 @@ def _real_array(Y, what: str) -> np.ndarray:
     return raw.astype(float, copy=False)
 
 
-def check_output(Y, X: np.ndarray, names, *, columns: int | None = None) -> np.ndarray:
+def check_output(Y, X: np.ndarray, names, *, columns: int | None = None, nan_policy: str = "raise") -> np.ndarray:
     """A model's output for rows ``X`` as an (N, m) float array (see :func:`evaluate`)."""
     n = X.shape[0]
     Y = _real_array(Y, "the model")
@@ -69,6 +72,8 @@ def check_output(Y, X: np.ndarray, names, *, columns: int | None = None) -> np.n
         raise AllocationError(f"the model returned shape {Y.shape} for {n} rows; expected ({n},) or ({n}, m)")
     if columns is not None and Y.shape[1] != columns:
         raise AllocationError(f"the model returned {Y.shape[1]} output columns; earlier {columns}")
+    if nan_policy == "nonconforming":
+        return Y
     bad = ~np.isfinite(Y)
     if bad.any():
         rows = np.nonzero(bad.any(axis=1))[0]
@@ -104,7 +109,12 @@ def linearise(model, problem) -> Linearisation:
         X = np.vstack([x0, x0 + np.diag(h), x0 - np.diag(h)])
     raw = call_model(model, X)
     single = np.ndim(raw) == 1
-    Y = check_output(raw, X, problem.names)
+    Y = check_output(raw, X, problem.names, nan_policy="nonconforming")  # shape and type; finiteness below
+    if not np.all(np.isfinite(Y)):
+        r = int(np.nonzero(~np.all(np.isfinite(Y), axis=1))[0][0])
+        where = "the nominal" if r == 0 else f"a finite-difference step about the nominal (row {r})"
+        raise AllocationError(f"the model returned NaN/inf at {where}: an allocation needs a model defined at its "
+                              "nominal and close to it, whatever nan_policy")
     y0 = Y[0]
     m = Y.shape[1]
     if callable(grad):

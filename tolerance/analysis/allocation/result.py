@@ -7,6 +7,9 @@ from dataclasses import dataclass
 
 from ...summaries.layout import Summary, Table
 from .baseline import Baseline
+from .binding import BoundReason, ConstraintState
+from .convergence import Convergence
+from .drawing import DrawingRecord
 from .inputs import Input, Requirement
 from .verify import Verification
 
@@ -45,6 +48,11 @@ class AllocationResult:
     (name → value). A sensitivity or contribution is a float for a one-output model and
     a tuple (one per output column) otherwise. ``contributions`` are each input's share
     (a_i·σ_i)²/Σ_j (a_j·σ_j)² of the linear output variance at the allocated tolerances.
+    ``convergence`` says how the optimiser stopped; ``bound_reasons`` why each design variable
+    that ends at a bound is there, ``constraints`` the state of each output's constraint (both at
+    the solution before rounding); ``drawing`` how the solution was rounded to drawing values
+    (None: not rounded; the values are then the solution itself); ``nonconforming`` the CRN rows at
+    the allocation whose output was NaN or inf (with ``nan_policy`` "nonconforming").
     """
 
     method: str
@@ -72,6 +80,12 @@ class AllocationResult:
     crn_measure: float | tuple | None  #: the CRN rate (or std) at the allocated tolerances
     verified: Verification | None
     notes: tuple[str, ...] = ()
+    convergence: Convergence | None = None
+    bound_reasons: tuple[BoundReason, ...] = ()
+    constraints: tuple[ConstraintState, ...] = ()
+    drawing: DrawingRecord | None = None
+    nan_policy: str = "raise"
+    nonconforming: int | tuple | None = None
 
     # ------------------------------------------------------------------ mappings
 
@@ -96,6 +110,20 @@ class AllocationResult:
         return dict(zip(self.names, self.contribution_values, strict=True))
 
     @property
+    def converged(self) -> bool:
+        """The optimiser reached its optimum within its tolerance (:mod:`.convergence`)."""
+        return self.convergence is not None and self.convergence.converged
+
+    @property
+    def at_bounds(self) -> dict[str, BoundReason]:
+        """Design variable (input or group name) → why it ends at a bound."""
+        return {r.name: r for r in self.bound_reasons}
+
+    def _variable(self, i: int) -> str | None:
+        """The design variable input i belongs to (None: fixed)."""
+        return None if self.roles[i] == "fixed" else (self.inputs[i].group or self.inputs[i].name)
+
+    @property
     def saving(self) -> float | None:
         """Fractional cost saving against the baseline (None without a feasible baseline)."""
         if self.baseline is None or not self.baseline.feasible or self.baseline.cost == 0:
@@ -109,12 +137,15 @@ class AllocationResult:
         import pandas as pd
 
         rows = []
-        for i, r, t, c, a, s in zip(self.inputs, self.roles, self.values, self.input_costs,
-                                    self.sensitivity_values, self.contribution_values, strict=True):
+        at = self.at_bounds
+        for n, (i, r, t, c, a, s) in enumerate(zip(self.inputs, self.roles, self.values, self.input_costs,
+                                                   self.sensitivity_values, self.contribution_values, strict=True)):
+            why = at.get(self._variable(n))
             row = {"name": i.name, "role": r, "distribution": i.distribution, "k": i.k,
                    "nominal": i.nominal, "start_tolerance": i.tolerance, "tolerance": t,
                    "change_pct": 100 * (t - i.tolerance) / i.tolerance, "cost": c,
-                   "lower_bound": i.bounds[0], "upper_bound": i.bounds[1]}
+                   "lower_bound": i.bounds[0], "upper_bound": i.bounds[1],
+                   "at_bound": None if why is None else why.bound, "bound_reason": None if why is None else why.reason}
             if isinstance(a, tuple):
                 row.update({f"sensitivity[{j}]": v for j, v in enumerate(a)})
                 row.update({f"contribution[{j}]": v for j, v in enumerate(s)})
@@ -133,9 +164,14 @@ class AllocationResult:
                       rows=rows, align=("<", "<", "<", ">", ">", ">", ">", ">"))
         lines = [f"requirement: {self.requirement.describe()}; method {self.method} ({self.solver}): "
                  f"iterations {self.iterations}, model calls {self.evaluations}, seed {self.seed}"]
+        if self.convergence is not None:
+            lines.append(self.convergence.describe())
         if self.target is not None:
             lines.append(f"CRN: {self.samples:,} rows, internal target {self.target:.6g} ({self.margin}); "
                          f"at the allocation {_fmt_measure(self.crn_measure)}")
+        if self.nonconforming is not None and any(_as_tuple(self.nonconforming)):
+            lines.append(f"nonconforming (NaN/inf, counted outside): {_fmt_count(self.nonconforming)} of the "
+                         f"{self.samples:,} CRN rows at the allocation")
         if not self.feasible:
             lines.append(f"INFEASIBLE: the best reachable is {_g(self.best_reachable)}; "
                          "the tolerances shown are the lower bounds")
@@ -147,6 +183,14 @@ class AllocationResult:
             if self.saving is not None:
                 cost += f"; saving {100 * self.saving:.1f}%"
         blocks = [*lines, table, cost]
+        if self.drawing is not None:
+            d = self.drawing
+            blocks.append(f"drawing values: {d.rule}; cost {d.cost_before:.6g} before rounding, {d.cost:.6g} after "
+                          f"({d.moves_up} step{'s' if d.moves_up != 1 else ''} up from the rounded-down set"
+                          + (f", {d.moves_down} down" if d.moves_down else "") + ")")
+        single = not isinstance(self.nominal_output, tuple)
+        for r in self.bound_reasons:
+            blocks.append(f"at its {r.bound} bound: {r.name}: {r.describe(None if not single else ['the requirement'])}")
         if self.verified is not None:
             blocks.append(self.verified.describe())
         blocks += [f"note: {n}" for n in self.notes]
@@ -169,8 +213,22 @@ class AllocationResult:
             "nominal_output": self.nominal_output, "linearisation": self.linearisation, "seed": self.seed,
             "samples": self.samples, "target": self.target, "margin": self.margin, "crn_measure": self.crn_measure,
             "verified": None if self.verified is None else self.verified.to_dict(), "notes": list(self.notes),
+            "converged": self.converged,
+            "convergence": None if self.convergence is None else self.convergence.to_dict(),
+            "bound_reasons": [r.to_dict() for r in self.bound_reasons],
+            "constraints": [c.to_dict() for c in self.constraints],
+            "drawing": None if self.drawing is None else self.drawing.to_dict(),
+            "nan_policy": self.nan_policy, "nonconforming": self.nonconforming,
         }
         return _plain(d)
+
+
+def _as_tuple(v) -> tuple:
+    return v if isinstance(v, tuple) else (v,)
+
+
+def _fmt_count(v) -> str:
+    return ", ".join(f"{c:,}" for c in _as_tuple(v))
 
 
 def _fmt_measure(m) -> str:

@@ -8,7 +8,9 @@ One row of the model's input is one simulated docking (methods §10.2):
   error of the source; the elevator pair's two sources share one design variable);
 * the compensator knows the static errors up to the identification error (24 inputs,
   one design variable for the lengths and one for the angles), when the study makes
-  identification part of the allocation; otherwise it knows them exactly;
+  identification part of the allocation; otherwise it knows them exactly. A model whose
+  modes are all ``none`` does not use the identification: its inputs are then fixed and
+  cost nothing (a mode is charged only for what it uses);
 * the fixed part's pose scatters as in the study (six fixed inputs).
 
 The output is max(Δ) of the docking in each requested compensation mode (one column per
@@ -32,15 +34,19 @@ from ...simulation.design_rows import DesignColumns, DesignDocking, dock_design_
 from ...study.spec import AllocationVariable, Study
 from ..sensitivity.inputs import parse_parameter
 from .costs import Cost
+from .drawing import Drawing
 from .inputs import Input, Requirement
 
-__all__ = ["RigModel", "LinearPoseSurrogate", "linear_pose_surrogate", "rig_model", "rig_inputs", "rig_requirement", "SELECTORS", "display_unit"]
+__all__ = ["RigModel", "LinearPoseSurrogate", "linear_pose_surrogate", "rig_model", "rig_inputs", "rig_requirement", "SELECTORS", "display_unit",
+           "rig_drawing", "UNIT_LABELS"]
 
 #: Selectors of ``[[allocation.variables]]`` entries besides single names.
 SELECTORS = ("static", "static.length", "static.angle", "drives", "identification", "identification.length",
              "identification.angle")
 #: Unit a tolerance of each kind is shown in (reports, tables).
 DISPLAY_UNITS = {"length": "um", "angle": "arcsec"}
+#: How a unit of a drawing value is printed.
+UNIT_LABELS = {"um": "µm", "mm": "mm", "arcsec": "″", "deg": "°", "urad": "µrad", "rad": "rad"}
 #: Default lower bound (in the display unit) of a tolerance no entry bounds.
 _FLOOR = 1e-3
 _ROWS = 16384
@@ -132,9 +138,16 @@ class LinearPoseSurrogate:
         out = np.empty((X.shape[0], self.A.shape[0]))
         s, c = self.radius * np.sin(self.angles), self.radius * np.cos(self.angles)
         for lo in range(0, X.shape[0], _ROWS):
-            P = self.p0 + np.einsum("nd,mkd->nmk", X[lo:lo + _ROWS], self.A)
-            g = np.abs(P[..., 0, None] + P[..., 1, None] * s - P[..., 2, None] * c)
-            out[lo:lo + _ROWS] = g.max(axis=-1)
+            P = np.einsum("nd,mkd->nmk", X[lo:lo + _ROWS], self.A)
+            P += self.p0
+            gap = out[lo:lo + _ROWS]  # max_j |dz + R·(tilt_x·sin φ_j − tilt_y·cos φ_j)|, point by point (small arrays)
+            np.abs(P[..., 0] + P[..., 1] * s[0] - P[..., 2] * c[0], out=gap)
+            g = np.empty_like(gap)
+            for j in range(1, s.size):
+                np.multiply(P[..., 1], s[j], out=g)
+                g += P[..., 0]
+                g -= P[..., 2] * c[j]
+                np.maximum(gap, np.abs(g, out=g), out=gap)
         return out
 
 
@@ -149,7 +162,7 @@ def linear_pose_surrogate(model: RigModel, inputs) -> LinearPoseSurrogate:
     X[np.arange(D), np.arange(D)] = h
     X[D + np.arange(D), np.arange(D)] = -h
     P = model.pose_errors(X)  # (2D+1, m, 3)
-    A = ((P[:D] - P[D:2 * D]) / (2.0 * h[:, None, None])).transpose(1, 2, 0)
+    A = np.ascontiguousarray(((P[:D] - P[D:2 * D]) / (2.0 * h[:, None, None])).transpose(1, 2, 0))  # C order: a fast einsum
     circle = model.study.scenario.circle
     return LinearPoseSurrogate(P[2 * D], A, float(circle.radius), circle.angles)
 
@@ -208,12 +221,14 @@ def _candidates(rig, spec) -> list[tuple[_Slot, float | None, set[str], float, s
     return cands
 
 
-def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
+def rig_inputs(study: Study, modes=None, *, where=None) -> tuple[list[Input], tuple[_Slot, ...]]:
     """The allocation inputs of a study's ``[allocation]`` table and where each goes in the rig.
 
     Start tolerances: a static error ±|its value in the rig file| (× static_scale), a
     drive its precision; identification inputs exist only where an entry selects them
     (with its ``start``). Entries apply in order, a later one overriding an earlier one.
+    ``modes`` (default the table's): when none of them uses the identification (every mode
+    ``none``), its inputs are fixed and carry no cost.
     """
     spec = study.allocation
     where = where or (study.path or "<study>")
@@ -235,6 +250,8 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
                                  f'got "{var.unit}"')
     inputs: list[Input] = []
     slots: list[_Slot] = []
+    uses_identification = any(parse_mode(m).method != "none" if isinstance(m, str) else m.method != "none"
+                              for m in (modes or spec.modes))
     for slot, start, names, k, name in cands:
         setting = {"start": start, "cost": None, "bounds": None, "fixed": False}
         matched = False
@@ -265,7 +282,8 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
             raise StudyFileError(where, "allocation.variables",
                                  f"{slot.label} has no start tolerance (its value in the rig file is 0); give one "
                                  f'with an entry select = "{slot.label}" and start = …')
-        fixed = setting["fixed"] or not matched or setting["cost"] is None
+        fixed = setting["fixed"] or not matched or setting["cost"] is None or (slot.kind == "identification"
+                                                                               and not uses_identification)
         group = None
         if slot.kind == "identification":
             group = slot.label
@@ -275,6 +293,8 @@ def rig_inputs(study: Study, *, where=None) -> tuple[list[Input], tuple[_Slot, .
         cost = setting["cost"]
         if group is not None and slot.kind == "identification" and any(s.label == slot.label for s in slots):
             cost = None  # one identification system per kind: its cost is counted once
+        if slot.kind == "identification" and not uses_identification:
+            cost = None  # the modes do not use it: not bought
         try:
             inputs.append(Input(name=name, nominal=0.0, tolerance=setting["start"],
                                 distribution=spec.distribution if slot.kind == "static" else "normal",
@@ -299,7 +319,33 @@ def rig_requirement(study: Study, target: float | None = None) -> Requirement:
 
 def rig_model(study: Study, modes=None, *, engine: str = "auto", threads: int | None = None):
     """``(model, inputs)`` of the study's ``[allocation]`` table for ``modes`` (default the table's)."""
-    inputs, slots = rig_inputs(study)
     modes = MODES.check("modes", modes or study.allocation.modes)
     modes = tuple(parse_mode(m) if isinstance(m, str) else m for m in modes)
+    inputs, slots = rig_inputs(study, modes)
     return RigModel(study, modes, slots, engine, threads), inputs
+
+
+def rig_drawing(study: Study, model: RigModel, inputs) -> dict | None:
+    """The ``[allocation.drawing]`` table as :class:`~.drawing.Drawing` per design variable (input or
+    group name, as :func:`~.allocate.allocate` names them), in the display unit of its kind (µm, ″)
+    or the unit of its step; None without the table. A kind without a step is a StudyFileError."""
+    spec = study.allocation.drawing
+    if spec is None:
+        return None
+    steps = {UNITS[u][0]: (u, v) for u, v in spec.steps}
+    out = {}
+    for inp, slot in zip(inputs, model.slots, strict=True):
+        if inp.fixed:
+            continue
+        name = inp.group or inp.name
+        if spec.series is not None:
+            unit = display_unit(slot.quantity)[0]
+            out[name] = Drawing.preferred(spec.series, unit=UNITS[unit][1], label=UNIT_LABELS[unit])
+        elif slot.quantity in steps:
+            unit, step = steps[slot.quantity]
+            out[name] = Drawing.steps(step, unit=UNITS[unit][1], label=UNIT_LABELS.get(unit, unit))
+        else:
+            raise StudyFileError(study.path or "<study>", "allocation.drawing.steps",
+                                 f"gives no step for the {slot.quantity}s ({slot.label} is one); give e.g. "
+                                 + ('um = 1.0' if slot.quantity == "length" else 'arcsec = 1.0'))
+    return out

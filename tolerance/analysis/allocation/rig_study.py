@@ -3,9 +3,15 @@
 The optimiser works on the rig's linear-pose surrogate (:class:`LinearPoseSurrogate`,
 common random numbers); the docking model itself, on the compiled engine, checks the
 allocation on the same draws (a shortfall of the surrogate raises the surrogate's
-target and the allocation is repeated), verifies it on fresh dockings, and verifies the
-baseline and every point of the trade-off. With ``optimiser = "engine"`` the optimiser
-evaluates the docking model directly (slower, no surrogate).
+target and the allocation is repeated: :mod:`.rig_optimise`), verifies it on fresh dockings, and
+verifies the baseline and every point of the trade-off (:mod:`.rig_tradeoff`). With
+``optimiser = "engine"`` the optimiser evaluates the docking model directly (slower, no surrogate).
+
+The result can be signed only if the optimiser converged (:mod:`.convergence`; it restarts from its
+best point while it has not), its tolerances are drawing values when the study asks
+(``[allocation.drawing]``, :mod:`.drawing`; the rounded set is what is verified), and every design
+variable that ends at a bound says why (:mod:`.binding`, :mod:`.rig_variables`). The verdict is PASS
+only when the verification shows the target *and* the optimiser converged.
 
 Where it runs (docs/allocation.md#where-it-runs): the optimiser in this process, on the
 threaded kernel; the trade-off points (one job per mode and target) and, with more than one
@@ -19,8 +25,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import time
-from contextlib import closing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,61 +37,52 @@ from ...simulation.memory import check_memory, design_bytes
 from ...study.spec import Study
 from ...study.study_file import load_study
 from ..provenance import Clock, choose_seed, provenance
-from .allocate import allocate
-from .blas import blas_threads, blas_threads_set
+from .blas import blas_threads
 from .criteria import crn_rate_target
-from .montecarlo import crn_rate
 from .result import AllocationResult
-from .rig import RigModel, display_unit, linear_pose_surrogate, rig_model, rig_requirement
+from .rig import (
+    RigModel,
+    display_unit,
+    linear_pose_surrogate,
+    rig_drawing,
+    rig_model,
+    rig_requirement,
+)
+from .rig_optimise import RigSearch, optimise_rig, optimum
+from .rig_tradeoff import (
+    TradeoffJob,
+    TradeoffPoint,
+    headline_point,
+    marginal_costs,
+    pareto,
+    run_tradeoff,
+)
+from .rig_variables import (
+    VariableRow,
+    design_variables,
+    requirement_names,
+    unconstrained_warning,
+    variable_rows,
+)
 from .sampling import verification_seed
-from .settings import AllocationSettings
 from .values import not_a_number
 from .verify import VERIFY_CHUNK, Verification, verify
 
-__all__ = ["run_allocation", "RigAllocation", "TradeoffPoint", "CORRECTIONS", "describe_cost"]
-
-#: Surrogate corrections at most (each repeats the surrogate allocation at a stricter target).
-CORRECTIONS = 3
-#: Optimiser iterations of a trade-off point (the main allocation uses the table's maxiter).
-TRADEOFF_MAXITER = 12
-#: Fresh dockings verifying a trade-off point: a quarter of the main verification's, at least this many.
-TRADEOFF_VERIFY_MIN = 20_000
+__all__ = ["run_allocation", "RigAllocation", "TradeoffPoint", "verdict"]
 
 
-@dataclass(frozen=True)
-class TradeoffPoint:
-    """One point of the cost against target-rate curve: a mode and a target, its cost and verification."""
-
-    mode: str
-    target: float
-    feasible: bool
-    cost: float | None
-    verified_rate: float | None
-    verified_ci: tuple[float, float] | None
-    passed: bool
-    tolerances: dict  #: design variable → tolerance (internal units)
-    best_reachable: float | None = None
-
-    def to_dict(self) -> dict:
-        return {"mode": self.mode, "target": self.target, "feasible": self.feasible, "cost": self.cost,
-                "qualified_rate": self.verified_rate,
-                "qualified_rate_ci": None if self.verified_ci is None else list(self.verified_ci),
-                "passed": self.passed, "best_reachable": self.best_reachable}
-
-
-def _variables(inputs) -> list[tuple[str, list[int]]]:
-    """Design variables: (name, indices of the inputs they set), in input order; groups once."""
-    out: dict[str, list[int]] = {}
-    for i, inp in enumerate(inputs):
-        if inp.fixed:
-            continue
-        key = inp.group or inp.name
-        if inp.group and inp.group.startswith("identification"):
-            key = inp.group
-        elif inp.group:
-            key = f"drive.{inp.group}"
-        out.setdefault(key, []).append(i)
-    return list(out.items())
+def verdict(verification: Verification, result: AllocationResult) -> tuple[bool, str]:
+    """(passed, why): PASS needs the verification to show the target, the optimiser to have converged
+    and the tolerances to be the drawing values asked for."""
+    if not result.converged:
+        c = result.convergence
+        return False, (f"the optimiser did not converge ({c.describe() if c is not None else 'no record'}), so the "
+                       "tolerances are not shown to be least-cost")
+    if result.drawing is not None and not result.drawing.rounded:
+        return False, f"the tolerances are not all drawing values ({result.drawing.note})"
+    if not verification.passed:
+        return False, "the fresh Monte Carlo does not show the target"
+    return True, "the verification shows the target and the optimiser converged"
 
 
 
@@ -102,7 +97,7 @@ class RigAllocation:
     verification: Verification  #: fresh dockings on the docking model
     baseline_verification: Verification | None
     tradeoff: tuple[TradeoffPoint, ...]
-    variables: tuple  #: (name, quantity, start, allocated, bounds, cost at start, cost allocated, inputs, cost model)
+    variables: tuple[VariableRow, ...]
     contributions: dict  #: mode → {design variable: share of the gap variance at the optimum}
     corrections: tuple  #: (surrogate target, surrogate CRN rate, engine CRN rate) per pass
     optimiser: str
@@ -118,11 +113,12 @@ class RigAllocation:
     @property
     def tolerances(self) -> dict:
         """Design variable → allocated tolerance (internal units: mm or rad)."""
-        return {v[0]: v[3] for v in self.variables}
+        return {v.name: v.allocated for v in self.variables}
 
     @property
     def passed(self) -> bool:
-        return self.verification.passed
+        """PASS: the verification shows the target and the optimiser converged (:func:`verdict`)."""
+        return verdict(self.verification, self.result)[0]
 
     def to_dict(self) -> dict:
         """The JSON-safe ``allocation.json`` content (schema: docs/results-schema.md)."""
@@ -131,14 +127,15 @@ class RigAllocation:
         v = self.verification
         base = self.result.baseline
         bv = self.baseline_verification
-
-        quantity = {v[0]: v[1] for v in self.variables}
+        quantity = {row.name: row.quantity for row in self.variables}
+        passed, why = verdict(v, self.result)
 
         def tol(value, q):
             unit, f = display_unit(q)
             return {"value": value / f, "unit": unit}
 
-        return {
+        flags = pareto(list(self.tradeoff))
+        d = {
             "kind": "allocation",
             "study": {"name": st.name, "title": st.title, "description": st.description},
             "method": self.result.method,
@@ -148,19 +145,20 @@ class RigAllocation:
             "threshold_mm": st.threshold,
             "confidence": spec.confidence,
             "seed": self.seed,
+            "verdict": {"passed": passed, "reason": why},
             "cost": self.result.cost,
             "start_cost": self.result.start_cost,
             "cost_note": spec.cost_note,
+            "cost_unit": spec.cost_unit,
+            "cost_model": _cost_model(self.variables),
             "feasible": self.result.feasible,
-            "tolerances": {name: tol(alloc, q) for name, q, _, alloc, *_ in self.variables},
-            "variables": [
-                {"name": name, "quantity": q, "unit": display_unit(q)[0], "cost_model": model,
-                 "start": start / display_unit(q)[1],
-                 "allocated": alloc / display_unit(q)[1],
-                 "bounds": [b / display_unit(q)[1] for b in bounds], "cost_start": c0, "cost": c1,
-                 "change_pct": 100.0 * (alloc / start - 1.0), "inputs": list(members)}
-                for name, q, start, alloc, bounds, c0, c1, members, model in self.variables
-            ],
+            "convergence": {**self.result.convergence.to_dict(), "text": self.result.convergence.describe(),
+                            "short": self.result.convergence.short()},
+            "drawing": _drawing(spec, self.result),
+            "warnings": [w for w in (unconstrained_warning(list(self.variables)),) if w],
+            "tolerances": {row.name: tol(row.allocated, row.quantity) for row in self.variables},
+            "variables": [row.to_dict() for row in self.variables],
+            "constraints": _constraints(self.modes, self.result),
             "baseline": None if base is None else {
                 "scale": base.scale, "cost": base.cost, "feasible": base.feasible,
                 "saving_pct": None if not base.cost else 100.0 * (1.0 - self.result.cost / base.cost),
@@ -183,19 +181,23 @@ class RigAllocation:
                                           for a, b, c in self.corrections],
             },
             "contributions": self.contributions,
-            "tradeoff": [{**p.to_dict(), "tolerances": {n: tol(v, quantity[n]) for n, v in p.tolerances.items()}}
-                         for p in self.tradeoff],
+            "tradeoff": [{**p.to_dict(), "pareto": f,
+                          "tolerances": {n: tol(val, quantity[n]) for n, val in p.tolerances.items() if n in quantity}}
+                         for p, f in zip(self.tradeoff, flags, strict=True)],
+            "marginal_costs": marginal_costs(list(self.tradeoff)),
             "settings": dataclasses.asdict(spec),
             "timing_s": self.timing,
             "provenance": self.provenance,
         }
+        return d
 
     def to_frame(self):
         """One row per design variable: start and allocated tolerance (µm or ″), change, cost."""
         import pandas as pd
 
-        d = self.to_dict()
-        return pd.DataFrame([{k: v for k, v in row.items() if k != "inputs"} for row in d["variables"]])
+        keep = ("name", "quantity", "unit", "cost_model", "start", "allocated", "bounds", "cost_start", "cost",
+                "change_pct", "unrounded", "direction", "at_bound", "bound_reason")
+        return pd.DataFrame([{k: row[k] for k in keep} for row in self.to_dict()["variables"]])
 
     def summary(self):
         """Allocated against start tolerances, cost, baseline, verification and trade-off (:class:`~tolerance.summaries.Summary`)."""
@@ -204,17 +206,32 @@ class RigAllocation:
         return allocation_summary(self.to_dict())
 
 
-def describe_cost(cost, quantity: str) -> str:
-    """A cost model in the display unit of its tolerance: ``100/t`` (t in µm)."""
-    unit, f = display_unit(quantity)
-    label = {"um": "µm", "arcsec": "″"}[unit]
-    if cost.kind == "reciprocal_power":
-        B = cost.B / f**cost.k
-        body = f"{B:.4g}/t" + ("" if cost.k == 1 else f"^{cost.k:g}")
-        return (f"{cost.A:g} + " if cost.A else "") + body + f" (t in {label})"
-    if cost.kind == "exponential":
-        return f"{cost.A:.4g}·exp(−{cost.B * f:.4g}·t) (t in {label})"
-    return "custom"
+def _cost_model(rows) -> str:
+    """The cost model in words: its law and the variables' coefficients are in the table."""
+    kinds = {r.cost_model.split(" (t in")[0].split(" per member")[0] for r in rows}
+    recip = all("/t" in k and "exp" not in k and "^" not in k for k in kinds)
+    law = "reciprocal, C = A + B/t per tolerance" if recip else "per tolerance, as the table gives"
+    return f"{law} (t in µm or ″); the total is the sum over the design variables"
+
+
+def _drawing(spec, result: AllocationResult) -> dict | None:
+    """The rounding to drawing values of the result (None: the study asks for none)."""
+    if spec.drawing is None or result.drawing is None:
+        return None
+    d = result.drawing
+    rule = (f"ISO 3 preferred numbers {spec.drawing.series} (in µm and ″)" if spec.drawing.series else
+            "multiples of " + ", ".join(f"{v:g} {u}" for u, v in spec.drawing.steps))
+    return {"rule": rule, "cost_before": d.cost_before, "cost": d.cost, "moves_up": d.moves_up,
+            "moves_down": d.moves_down, "rounded": d.rounded, "note": d.note}
+
+
+def _constraints(modes, result: AllocationResult) -> list[dict]:
+    """Per mode: the CRN constraint at the optimiser's solution, active or not, and its multiplier."""
+    names = requirement_names(modes)
+    measure = result.crn_measure if isinstance(result.crn_measure, tuple) else (result.crn_measure,)
+    return [{"mode": m, "requirement": names[c.output], "value": c.value, "active": c.active,
+             "multiplier": c.multiplier, "crn_rate": measure[c.output] if c.output < len(measure) else None}
+            for m, c in zip(modes, result.constraints, strict=False)]
 
 
 def _contributions(surrogate, inputs, tolerances: np.ndarray, variables, radius: float) -> list[dict]:
@@ -231,71 +248,6 @@ def _contributions(surrogate, inputs, tolerances: np.ndarray, variables, radius:
         fixed = float(var[m, [i for i, inp in enumerate(inputs) if inp.fixed]].sum() / total) if total > 0 else 0.0
         out.append({**shares, "fixed part (not allocated)": fixed})
     return out
-
-
-def _optimise(model: RigModel, inputs, requirement, *, optimiser: str, samples: int, seed: int, maxiter: int,
-              method: str, baseline: bool, verify_samples: int):
-    """The allocation on the surrogate (with its corrections) or on the engine."""
-    settings = AllocationSettings(maxiter=maxiter, start="upper", baseline=baseline, on_infeasible="return")
-    if optimiser == "engine":
-        res = allocate(model, inputs, requirement, method, samples=samples, seed=seed, verify=False,
-                       verify_samples=verify_samples, settings=settings)
-        return res, (), None, 0.0
-    t0 = time.perf_counter()
-    surrogate = linear_pose_surrogate(model, inputs)
-    build = time.perf_counter() - t0
-    corrections = []
-    req, res, used = requirement, None, requirement  # used: the target that produced res
-    for _ in range(CORRECTIONS + 1):
-        r = allocate(surrogate, inputs, req, method, samples=samples, seed=seed, verify=False,
-                     verify_samples=verify_samples, settings=settings)
-        if res is not None and not r.feasible:
-            break  # a raised target out of reach: keep the last feasible allocation
-        res, used = r, req
-        if not r.feasible or method != "monte_carlo":
-            break
-        s_rate = float(np.min(crn_rate(surrogate, inputs, req, r.tolerances, samples=samples, seed=seed)))
-        e_rate = float(np.min(crn_rate(model, inputs, req, r.tolerances, samples=samples, seed=seed)))
-        corrections.append((req.rate, s_rate, e_rate))
-        if e_rate >= s_rate - 0.5 / samples:  # the engine meets what the surrogate promised (to one row)
-            break
-        new = min(1.0 - 0.5 / samples, req.rate + (s_rate - e_rate))
-        if new <= req.rate:
-            break
-        req = req.with_target(new)
-    if used is not requirement:
-        res = dataclasses.replace(res, requirement=requirement,
-                                  notes=res.notes + (f"surrogate target raised to {used.rate:.6g} so that the docking "
-                                                     "model meets the requirement on the CRN draws",))
-    return res, tuple(corrections), surrogate, build
-
-
-def tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine, threads,
-                   blas=None) -> TradeoffPoint:
-    """One trade-off point: the allocation of one mode at one target, verified in the process
-    that runs it (top level, so that a worker process or a Dask worker can run it as a job; the
-    same numbers in any process). ``threads`` is the compiled kernel's (1 in a worker), ``blas``
-    OpenBLAS's threads in the process that made the job (:mod:`~tolerance.analysis.allocation.blas`:
-    SciPy's optimiser depends on it in its last bits)."""
-    import scipy.optimize  # noqa: F401 - loads SciPy's OpenBLAS, so that blas_threads_set finds it
-
-    with blas_threads_set(blas):
-        return _tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine, threads)
-
-
-def _tradeoff_point(study, mode, target, optimiser, samples, seed, vseed, verify_samples, engine,
-                    threads) -> TradeoffPoint:
-    spec = study.allocation
-    model, inputs = rig_model(study, [mode], engine=engine, threads=threads)
-    req = rig_requirement(study, target)
-    r, _, _, _ = _optimise(model, inputs, req, optimiser=optimiser, samples=samples, seed=seed,
-                           maxiter=min(spec.maxiter, TRADEOFF_MAXITER), method=spec.method, baseline=False,
-                           verify_samples=verify_samples)
-    if not r.feasible:
-        return TradeoffPoint(mode, target, False, None, None, None, False, {}, r.best_reachable)
-    v = verify(model, inputs, req, r.tolerances, samples=verify_samples, seed=vseed)
-    tol = {name: float(r.tolerances[inputs[idx[0]].name]) for name, idx in _variables(inputs)}
-    return TradeoffPoint(mode, target, True, float(r.cost), v.rate, v.rate_ci, v.passed, tol)
 
 
 def _sizes(spec, samples, verify_samples, targets) -> tuple[int, int, tuple[float, ...]]:
@@ -340,6 +292,7 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
     if not isinstance(study, Study):
         study = load_study(study)
     model, inputs = rig_model(study, engine=execution.engine)  # checks the [allocation] table
+    drawing = rig_drawing(study, model, inputs)
     if optimiser == "surrogate" and study.options.gap != "axial":
         raise StudyFileError(study.path or "<study>", "model.gap",
                              'the allocation surrogate needs the axial gap; got "distance" (use --optimiser engine)')
@@ -349,29 +302,40 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
     samples, verify_samples, targets = _sizes(spec, samples, verify_samples, targets)
     _check_memory(spec, len(inputs), samples, verify_samples, execution)
     requirement = rig_requirement(study)
-    sizes = _Sizes(samples, verify_samples, max(TRADEOFF_VERIFY_MIN, verify_samples // 4), verification_seed(seed))
+    sizes = _Sizes(samples, verify_samples, verify_samples, verification_seed(seed))
     _check_shown(study, sizes, targets if tradeoff else ())
     used_engine = resolve_engine(study.options, execution.engine, study.rig)
     threads = resolve_threads(used_engine)  # this process: the threaded kernel
-    n_steps = 1 + (len(targets) * len(spec.tradeoff_modes) if tradeoff else 0)
+    search = RigSearch(optimiser=optimiser, method=spec.method, samples=samples, seed=int(seed),
+                       verify_samples=verify_samples, maxiter=spec.maxiter, restarts=spec.restarts, start="upper",
+                       drawing=drawing, baseline=True)
+    pairs = [(mode, float(t)) for mode in spec.tradeoff_modes for t in targets] if tradeoff else []
+    head = pairs.index((spec.modes[0], float(spec.target))) if len(spec.modes) == 1 and \
+        (spec.modes[0], float(spec.target)) in pairs else None
+    n_steps = 1 + len(pairs) - (head is not None)
     progress = execution.progress
     # spawn: this process runs the threaded (OpenMP) kernel before the jobs, and a fork after that is not safe
     with execution.opened(mp_context="spawn") as backend:
         job_threads = backend.kernel_threads(used_engine)  # a job's: 1 in a worker, else this process's
         backend_info = backend.describe()
-        main = _allocation(study, model, inputs, requirement, sizes, seed, optimiser, backend, clock)
+        main = _allocation(study, model, inputs, requirement, sizes, search, backend, clock)
         if progress is not None:
             progress("allocations", 1, n_steps)
-        variables = _variable_rows(model, inputs, main.result)
+        rows = variable_rows(model, inputs, main.result)
         contrib = _contribution_shares(study, model, inputs, main) if study.options.gap == "axial" else {}
         t2 = clock.elapsed()
         import scipy.optimize  # noqa: F401 - SciPy's OpenBLAS is loaded (it is, after the optimiser)
 
         blas = blas_threads()  # the trade-off's jobs optimise on as many OpenBLAS threads as this process
-        jobs = [(study, mode, float(target), optimiser, samples, seed, sizes.vseed, sizes.tradeoff_verify,
-                 execution.engine, job_threads, blas) for mode in spec.tradeoff_modes for target in targets] \
-            if tradeoff else []
-        points = _tradeoff_points(backend, jobs, progress, n_steps)
+        warm = optimum(main.result)
+        names = tuple(r.name for r in rows)
+        jobs = [TradeoffJob(mode, t, dataclasses.replace(search, start=warm, drawing=None, baseline=False),
+                            sizes.vseed, execution.engine, job_threads, blas, names)
+                for k, (mode, t) in enumerate(pairs) if k != head]
+        headline = None if head is None else (head, headline_point(spec.modes[0], spec.target, main.result,
+                                                                   main.verification, {r.name: r.allocated
+                                                                                       for r in rows}))
+        points = run_tradeoff(backend, study, jobs, progress, n_steps, headline)
         main.timing["tradeoff"] = round(clock.elapsed() - t2, 3)
         main.timing["total"] = round(clock.elapsed(), 3)
     prov = provenance(study, clock, command=command,
@@ -383,7 +347,7 @@ def run_allocation(study, *, samples: int | None = None, seed: int | None = None
                       job_threads=job_threads, blas_threads=blas, backend=backend_info)
     return RigAllocation(
         study=study, modes=tuple(spec.modes), target=spec.target, result=main.result, verification=main.verification,
-        baseline_verification=main.baseline_verification, tradeoff=tuple(points), variables=tuple(variables),
+        baseline_verification=main.baseline_verification, tradeoff=tuple(points), variables=tuple(rows),
         contributions=contrib, corrections=main.corrections, optimiser=optimiser, seed=int(seed),
         seed_source=seed_source, timing=main.timing, provenance=prov,
     )
@@ -443,18 +407,15 @@ class _Main:
     timing: dict
 
 
-def _allocation(study: Study, model: RigModel, inputs, requirement, sizes: _Sizes, seed: int, optimiser: str,
-                backend, clock: Clock) -> _Main:
+def _allocation(study: Study, model: RigModel, inputs, requirement, sizes: _Sizes, search: RigSearch, backend,
+                clock: Clock) -> _Main:
     """The allocation at the table's target, on the optimiser, then verified on fresh dockings
     (with more than one worker, in blocks on ``backend``: model.for_workers(), the single-threaded
     kernel), and its baseline verified too."""
     spec = study.allocation
     t0 = clock.elapsed()
     try:
-        res, corrections, surrogate, build = _optimise(model, inputs, requirement, optimiser=optimiser,
-                                                       samples=sizes.crn, seed=seed, maxiter=spec.maxiter,
-                                                       method=spec.method, baseline=True,
-                                                       verify_samples=sizes.verify)
+        res, corrections, surrogate, build = optimise_rig(model, inputs, requirement, search)
     except InfeasibleRequirementError:
         raise
     except AllocationError as exc:
@@ -476,43 +437,11 @@ def _allocation(study: Study, model: RigModel, inputs, requirement, sizes: _Size
     return _Main(res, tuple(corrections), surrogate, ver, base_ver, timing)
 
 
-def _variable_rows(model: RigModel, inputs, res: AllocationResult) -> list[tuple]:
-    """Per design variable: (name, quantity, start, allocated, bounds, cost at start, cost
-    allocated, inputs, cost model)."""
-    rows = []
-    start = np.array([i.tolerance for i in inputs])
-    alloc = np.array([res.tolerances[i.name] for i in inputs])
-    for name, idx in _variables(inputs):
-        q = model.slots[idx[0]].quantity
-        c0 = sum(inputs[i].cost(start[i]) for i in idx if inputs[i].cost is not None)
-        c1 = sum(inputs[i].cost(alloc[i]) for i in idx if inputs[i].cost is not None)
-        costs = [inputs[i].cost for i in idx if inputs[i].cost is not None]
-        per = "" if len(costs) <= 1 else f" per member (×{len(costs)})"
-        rows.append((name, q, float(start[idx[0]]), float(alloc[idx[0]]), tuple(inputs[idx[0]].bounds),
-                     float(c0), float(c1), tuple(inputs[i].name for i in idx),
-                     (describe_cost(costs[0], q) + per) if costs else "—"))
-    return rows
-
-
 def _contribution_shares(study: Study, model: RigModel, inputs, main: _Main) -> dict:
     """Per mode, each design variable's share of the gap variance at the allocation, from the
     linear pose errors of the axial gap."""
     surrogate = main.surrogate if main.surrogate is not None else linear_pose_surrogate(model, inputs)
     alloc = np.array([main.result.tolerances[i.name] for i in inputs])
     radius = float(study.scenario.circle.radius)
-    return dict(zip(study.allocation.modes, _contributions(surrogate, inputs, alloc, _variables(inputs), radius),
+    return dict(zip(study.allocation.modes, _contributions(surrogate, inputs, alloc, design_variables(inputs), radius),
                     strict=True))
-
-
-def _tradeoff_points(backend, jobs: list, progress, n_steps: int) -> list[TradeoffPoint]:
-    """The trade-off points, one job per mode and target on ``backend`` (the study, the same
-    object in every job, travels once), in job order."""
-    points = []
-    if not jobs:
-        return points
-    with closing(backend.map_ordered(tradeoff_point, jobs)) as done:
-        for point in done:  # in job order
-            points.append(point)
-            if progress is not None:
-                progress("allocations", 1, n_steps)
-    return points
