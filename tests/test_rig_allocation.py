@@ -2,6 +2,7 @@
 `tolerance allocate` end to end (verified rate against its target, seeds, report)."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from tolerance.analysis.allocation.rig import (
     rig_model,
     rig_requirement,
 )
+from tolerance.analysis.allocation.binding import REASONS
 from tolerance.analysis.allocation.verify import VERIFY_CHUNK
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
@@ -171,7 +173,7 @@ SMALL_VERIFY = VERIFY_CHUNK + 4464
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("alloc")
-    p = _study(tmp, samples=1024, verify_samples=SMALL_VERIFY, tradeoff_targets="[0.95]",
+    p = _study(tmp, samples=1024, verify_samples=SMALL_VERIFY, tradeoff_targets="[0.95, 0.99]",
                tradeoff_modes='["none", "II-2"]', maxiter=15)
     out = tmp / "run"
     assert main(["allocate", str(p), "-o", str(out), "--no-progress", "-q", "--check"]) == 0
@@ -192,8 +194,9 @@ def test_allocate_writes_a_verified_allocation(small_run):
     assert a["cost"] < a["baseline"]["cost"] < a["start_cost"] * 1.5
     assert set(a["tolerances"]) == {v["name"] for v in a["variables"]} and len(a["variables"]) == 31
     assert a["tolerances"]["Y.da"]["unit"] == "um" and a["tolerances"]["drive.alpha"]["unit"] == "arcsec"
-    assert [(t["mode"], t["target"]) for t in a["tradeoff"]] == [("none", 0.95), ("II-2", 0.95)]
-    none, ii2 = a["tradeoff"]
+    assert [(t["mode"], t["target"]) for t in a["tradeoff"]] == [("none", 0.95), ("none", 0.99), ("II-2", 0.95),
+                                                                  ("II-2", 0.99)]
+    none, _, ii2, _ = a["tradeoff"]
     assert ii2["cost"] < none["cost"]  # compensation lets the tolerances relax
     for f in ("allocation.csv", "report.pdf", "study.toml", "rig.toml", "provenance.json"):
         assert (out / f).is_file(), f
@@ -336,3 +339,129 @@ def test_contributions_are_the_linear_gap_variance_shares(small_run):
     for v in a["variables"]:
         want = gap_var([index[n] for n in v["inputs"]]) / total
         assert shares[v["name"]] == pytest.approx(want, abs=0.02), v["name"]
+
+
+# ----------------------------------------------------------------------------- issue 22: a result to sign
+
+
+def _r20(value: float) -> bool:
+    from tolerance.analysis.allocation.drawing import SERIES
+
+    e = math.floor(math.log10(value))
+    return any(abs(value - m * 10.0**k) <= 1e-9 * value for k in (e - 1, e, e + 1) for m in SERIES["R20"])
+
+
+def test_the_result_records_its_convergence_and_its_reasons(small_run):
+    """allocation.json says how the optimiser stopped; the verdict is PASS only with convergence; every
+    variable that ends at a bound says why; a variable no requirement constrains is a page-1 warning."""
+    p, out, a = small_run
+    c = a["convergence"]
+    assert c["converged"] and c["criterion"] in ("settled", "slsqp", "stalled") and c["iterations"] >= 1
+    assert {"status", "message", "restarts", "violation", "feasibility_step", "text"} <= set(c)
+    assert a["verdict"] == {"passed": True, "reason": "the verification shows the target and the optimiser converged"}
+    at = [v for v in a["variables"] if v["at_bound"]]
+    assert at and all(v["bound_reason"] in REASONS and v["bound_text"] for v in at)
+    free = [v["name"] for v in at if v["bound_reason"] == "unconstrained"]
+    # the axial gap does not see these (their contribution to its variance is 0): Z.dtheta, drive.gamma …
+    assert {"Z.dtheta", "Z.da", "drive.Y", "drive.gamma"} <= set(free)
+    assert all(a["contributions"]["II-2"][n] < 1e-12 for n in free)
+    assert len(a["warnings"]) == 1 and all(n in a["warnings"][0] for n in free)
+    assert a["constraints"][0]["mode"] == "II-2" and a["constraints"][0]["active"]
+    for v in a["variables"]:
+        assert v["direction"] == ("tighten" if v["allocated"] < v["start"] * (1 - 5e-4) else
+                                  "loosen" if v["allocated"] > v["start"] * (1 + 5e-4) else "keep")
+
+
+def test_tolerances_are_drawing_values_and_the_rounded_set_is_verified(small_run):
+    """The shipped study rounds to ISO 3 R20: every allocated tolerance is an R20 value in µm or ″, the
+    cost is the rounded set's, and the verification recorded is that of the rounded set."""
+    p, out, a = small_run
+    d = a["drawing"]
+    assert d["rounded"] and "R20" in d["rule"] and d["cost"] == pytest.approx(a["cost"])
+    assert all(_r20(v["allocated"]) for v in a["variables"]), [v["allocated"] for v in a["variables"]]
+    assert any(v["allocated"] != pytest.approx(v["unrounded"]) for v in a["variables"])
+    assert a["cost"] == pytest.approx(sum(v["cost"] for v in a["variables"]))
+    assert all(v["allocated"] <= v["bounds"][1] * (1 + 1e-12) for v in a["variables"])
+
+
+def test_the_tradeoff_point_of_the_headline_is_the_headline(small_run):
+    """Issue 22: the trade-off gave 243.7 at the headline's mode and target against the headline's 239.9
+    (12 iterations, another margin). The point is the main allocation itself now; the other points converge
+    too, and mode none pays nothing for the identification it does not use."""
+    p, out, a = small_run
+    head = [t for t in a["tradeoff"] if t["headline"]]
+    assert [(t["mode"], t["target"]) for t in head] == [("II-2", 0.99)]
+    assert head[0]["cost"] == a["cost"] and head[0]["qualified_rate"] == a["verification"]["qualified_rate"]
+    assert all(t["converged"] and t["convergence"] for t in a["tradeoff"])
+    for t in a["tradeoff"]:
+        if t["mode"] == "none":
+            assert set(t["not_used"]) == {"identification.length", "identification.angle"}
+            assert not set(t["tolerances"]) & set(t["not_used"])
+        else:
+            assert t["not_used"] == []
+    assert [m["mode"] for m in a["marginal_costs"]] == ["none", "II-2"]
+    assert all(m["per_point"] > 0 for m in a["marginal_costs"])
+    ii2 = [t for t in a["tradeoff"] if t["mode"] == "II-2"]
+    assert all(t["pareto"] for t in ii2)  # II-2 is the cheapest mode at both targets
+
+
+def test_mode_none_is_charged_only_for_what_it_uses(study):
+    _, inputs = rig_model(study, ["none"])
+    ident = [i for i in inputs if i.name.startswith("identification.")]
+    assert ident and all(i.fixed and i.cost is None for i in ident)
+    _, inputs = rig_model(study, ["none", "II-2"])  # II-2 uses the identification: it is designed and bought
+    assert all(not i.fixed for i in inputs if i.name.startswith("identification."))
+
+
+def test_a_result_that_did_not_converge_is_not_shown(tmp_path, capsys):
+    """Two iterations and no restart: the verification may well show the rate, but the verdict is NOT
+    SHOWN, with the reason; --check exits 3; page 1 of the report says so."""
+    import pypdf
+
+    p = _study(tmp_path, samples=1024, verify_samples=20_000, maxiter=2, restarts=0)
+    out = tmp_path / "o"
+    assert main(["allocate", str(p), "-o", str(out), "--no-progress", "--no-tradeoff", "--check"]) == 3
+    text = capsys.readouterr().out
+    a = json.loads((out / "allocation.json").read_text(encoding="utf-8"))
+    assert not a["convergence"]["converged"] and a["convergence"]["status"] == 9
+    assert a["verdict"]["passed"] is False and "did not converge" in a["verdict"]["reason"]
+    assert "NOT SHOWN (the optimiser did not converge" in text
+    page1 = pypdf.PdfReader(out / "report.pdf").pages[0].extract_text()
+    assert "NOT SHOWN" in page1 and "PASS" not in page1 and "did not converge" in " ".join(page1.split())
+
+
+def test_the_report_shows_the_decision_and_its_captions_match(small_run):
+    """Page 1: the warning, the convergence, the cost with its model and unit, the drawing values. The
+    decision page: what to buy, the bounds and why, the constraints, the marginal cost, the Pareto
+    figure. Captions: the change figure is grey and hatched (no green or red), and the contributors figure
+    draws the fixed part it names."""
+    import pypdf
+
+    p, out, a = small_run
+    pages = [" ".join(pg.extract_text().split()) for pg in pypdf.PdfReader(out / "report.pdf").pages]
+    one = pages[0]
+    for words in ("Warning.", "no requirement of the study constrains", "Convergence", "converged after",
+                  "Cost model", "reciprocal, C = A + B/t", "illustrative cost units", "Drawing values", "R20"):
+        assert words in one, words
+    rest = " ".join(pages[1:])
+    for words in ("1. Decision", "What to buy", "tighten", "loosen", "Inputs at a bound", "no requirement constrains",
+                  "Constraints at the optimum", "binding", "Marginal cost of the target", "per percentage point",
+                  "Cost Pareto", "main allocation"):
+        assert words in rest, words
+    assert "green" not in rest and "red tighter" not in rest and "light hatched bars tighten" in rest
+    svg = (out / "figures" / "allocation_contributors.svg").read_text(encoding="utf-8")
+    assert "fixed part (not allocated)" in svg
+
+
+@pytest.mark.parametrize("table, field, words", [
+    ('series = "R20"\nsteps = { um = 1.0 }', "allocation.drawing", ["not both"]),
+    ('series = "R7"', "allocation.drawing.series", ["R20"]),
+    ("steps = { um = 1.0 }", "allocation.drawing.steps", ["no step for the angles", "arcsec = 1.0"]),
+    ("steps = { um = 1.0, mm = 0.001, arcsec = 1.0 }", "allocation.drawing", ["more than one unit for the lengths"]),
+])
+def test_bad_drawing_tables_name_the_field(tmp_path, capsys, table, field, words):
+    p = _study(tmp_path, lambda t: t.replace('series = "R20"', table, 1))
+    assert main(["allocate", str(p), "-o", str(tmp_path / "o"), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and field in err and all(w in err for w in words), err
+    assert not (tmp_path / "o").exists()

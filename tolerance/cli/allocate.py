@@ -61,12 +61,12 @@ def register(sub) -> None:
 
 
 def execute(args) -> int:
-    from ..analysis.allocation.rig import rig_inputs
+    from ..analysis.allocation.rig import rig_drawing, rig_model
     from ..analysis.allocation.rig_study import run_allocation
     from ..results.allocation_folder import write_allocation
 
     study = load_study(args)
-    rig_inputs(study)  # the [allocation] table is checked before any work
+    rig_drawing(study, *rig_model(study))  # the [allocation] table (and its drawing values) checked before any work
     # with --cluster: an error unless --workers is 1, as for `tolerance run`
     execution = options.execution_options(args, workers=1 if args.cluster is not None else
                                           max(1, min(os.cpu_count() or 1, 4)))

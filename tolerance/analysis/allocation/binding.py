@@ -68,13 +68,14 @@ class BoundReason:
             return "the requirement" if len(self.effect) == 1 else f"the requirement on output {j}"
 
         seen = " and ".join(name(j) for j in self.outputs)
-        rho = "" if self.price is None else f"{100 * self.price:.0f} %"
+        rho = "" if self.price is None else f"{100 * self.price:.2g} %"
         if self.reason == "unconstrained":
             j = int(np.argmax(np.abs(self.effect))) if self.effect else 0
             if not self.effect or (self.effect[j] == 0 and self.noise[j] == 0):
                 eff = "exactly zero"
             else:
-                eff = f"zero within the noise (∂g/∂ln t = {self.effect[j]:.2g} ± {self.noise[j]:.2g})"
+                eff = (f"zero within the noise (∂g/∂ln t = {self.effect[j]:.2g} ± {self.noise[j]:.2g}, within "
+                       f"{Z_NOISE:g} standard errors of 0)")
             return f"no requirement constrains this input: its effect on the requirement is {eff}; its upper bound sets it"
         if self.reason == "bound":
             return (f"held by its upper bound: {seen} sees it, but a looser tolerance would still pay"

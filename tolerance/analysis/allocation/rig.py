@@ -319,6 +319,8 @@ def rig_requirement(study: Study, target: float | None = None) -> Requirement:
 
 def rig_model(study: Study, modes=None, *, engine: str = "auto", threads: int | None = None):
     """``(model, inputs)`` of the study's ``[allocation]`` table for ``modes`` (default the table's)."""
+    if study.allocation is None:
+        rig_inputs(study)  # the StudyFileError of a study without the table
     modes = MODES.check("modes", modes or study.allocation.modes)
     modes = tuple(parse_mode(m) if isinstance(m, str) else m for m in modes)
     inputs, slots = rig_inputs(study, modes)
