@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from tolerance.analysis.allocation.binding import REASONS
 from tolerance.analysis.allocation.rig import (
     linear_pose_surrogate,
     rig_inputs,
     rig_model,
     rig_requirement,
 )
-from tolerance.analysis.allocation.binding import REASONS
 from tolerance.analysis.allocation.verify import VERIFY_CHUNK
 from tolerance.cli import main
 from tolerance.errors import StudyFileError
