@@ -465,3 +465,23 @@ def test_bad_drawing_tables_name_the_field(tmp_path, capsys, table, field, words
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and field in err and all(w in err for w in words), err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_folder_without_a_convergence_record_is_not_shown(small_run, tmp_path):
+    """An allocation.json written before it recorded the optimiser's convergence re-renders, but cannot read
+    PASS: whether that optimiser converged is not known (the shipped one of issue 22 had not)."""
+    import shutil
+
+    import pypdf
+
+    p, out, a = small_run
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    doc = json.loads((old / "allocation.json").read_text(encoding="utf-8"))
+    for key in ("verdict", "convergence", "drawing", "warnings", "constraints", "marginal_costs", "cost_unit"):
+        doc.pop(key)
+    (old / "allocation.json").write_text(json.dumps(doc), encoding="utf-8")
+    (old / "report.pdf").unlink()
+    assert main(["report", str(old)]) == 0
+    page1 = " ".join(pypdf.PdfReader(old / "report.pdf").pages[0].extract_text().split())
+    assert page1.startswith("Zhou") and "NOT SHOWN the file does not record whether the optimiser converged" in page1

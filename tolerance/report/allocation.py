@@ -8,7 +8,7 @@ the decision page follows (:mod:`.allocation_decision`)."""
 from __future__ import annotations
 
 from ..errors import ReportError
-from ..summaries.allocation import UNIT_LABEL
+from ..summaries.allocation import UNIT_LABEL, verdict_of
 from . import allocation_figures as AF
 from .allocation_decision import decision_context
 from .formatting import kv
@@ -44,7 +44,7 @@ def check_allocation(a: dict) -> None:
 def _verdict(a: dict) -> tuple[str, str]:
     ver = a["verification"]
     lo = ver["qualified_rate_ci"][0]
-    v = a.get("verdict") or {"passed": ver["passed"], "reason": ""}
+    v = verdict_of(a)
     conv = a.get("convergence") or {}
     rounded = "" if not a.get("drawing") else " These are drawing values, verified as rounded."
     if v["passed"]:
@@ -158,9 +158,9 @@ def _tradeoff_table(a: dict) -> dict | None:
     def verdict(p):
         if not p["feasible"]:
             return "—"
-        if p["passed"]:
-            return "PASS"
-        return "NOT SHOWN" + ("" if p.get("converged", True) else " (not converged)")
+        if not p.get("converged", True):
+            return "NOT SHOWN (not converged)"
+        return "PASS" if p["passed"] else "NOT SHOWN"
 
     def mark(p):
         return ("main allocation" if p.get("headline") else "") + (" · Pareto" if p.get("pareto") else "")

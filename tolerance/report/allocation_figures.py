@@ -35,7 +35,7 @@ def tradeoff_curves(alloc: dict):
         for xi, t in zip(x, targets, strict=True):
             if row.get(t) and not row[t]["feasible"]:
                 ax.annotate("infeasible", (xi, ax.get_ylim()[1]), fontsize=6, color=color, ha="center")
-            elif row.get(t) and not row[t]["passed"]:
+            elif row.get(t) and not (row[t]["passed"] and row[t].get("converged", True)):
                 ax.plot([xi], [row[t]["cost"]], marker="x", color="black", markersize=6)
         relax = [_geomean_ratio(row[t], alloc["variables"], ("drive.", "identification")) if row.get(t) and
                  row[t]["feasible"] else np.nan for t in targets]
@@ -116,7 +116,7 @@ def pareto_front(alloc: dict):
             filled = bool(p.get("pareto"))
             ax.plot([100 * p["target"]], [p["cost"]], marker="o", markersize=5, color=color,
                     markerfacecolor=color if filled else "white", linestyle="none")
-            if not p["passed"]:
+            if not (p["passed"] and p.get("converged", True)):
                 ax.plot([100 * p["target"]], [p["cost"]], marker="x", color="black", markersize=6, linestyle="none")
             if p.get("headline"):
                 ax.plot([100 * p["target"]], [p["cost"]], marker="*", color="black", markersize=9, linestyle="none")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .layout import Summary, Table
 
-__all__ = ["allocation_summary", "UNIT_LABEL"]
+__all__ = ["allocation_summary", "verdict_of", "UNIT_LABEL"]
 
 UNIT_LABEL = {"um": "µm", "arcsec": "″", "mm": "mm", "deg": "°", "urad": "µrad", "rad": "rad"}
 
@@ -17,6 +17,15 @@ def _ci(ci) -> str:
     return "—" if ci is None else f"{100 * ci[0]:.2f}–{100 * ci[1]:.2f}"
 
 
+def verdict_of(a: dict) -> dict:
+    """``{"passed", "reason"}`` of an ``allocation.json``: its ``verdict``, or, for a file written before it
+    recorded the optimiser's convergence, NOT SHOWN (whether that optimiser converged is not known)."""
+    if a.get("verdict"):
+        return a["verdict"]
+    return {"passed": False, "reason": "the file does not record whether the optimiser converged (written before "
+                                       "allocation.json had a convergence record); run the allocation again"}
+
+
 def allocation_summary(a: dict) -> Summary:
     """From ``allocation.json`` content."""
     modes = ", ".join(a["modes"])
@@ -24,7 +33,7 @@ def allocation_summary(a: dict) -> Summary:
              f"{v['change_pct']:+.0f}", f"{v['cost_start']:.4g}", f"{v['cost']:.4g}") for v in a["variables"]]
     ver = a["verification"]
     base = a["baseline"]
-    verdict = a.get("verdict") or {"passed": ver["passed"], "reason": ""}
+    verdict = verdict_of(a)
     unit = a.get("cost_unit")
     blocks = [
         f"target: qualified (max(Δ) ≤ {a['threshold_mm']:g} mm) ≥ {100 * a['target']:g} % in {modes}, shown by the "
@@ -55,7 +64,8 @@ def allocation_summary(a: dict) -> Summary:
     if a["tradeoff"]:
         trows = [(p["mode"], f"{100 * p['target']:g}", "infeasible" if not p["feasible"] else f"{p['cost']:.4g}",
                   _pct(p["qualified_rate"]), _ci(p["qualified_rate_ci"]),
-                  "—" if not p["feasible"] else ("PASS" if p["passed"] else "NOT SHOWN"),
+                  "—" if not p["feasible"] else ("NOT SHOWN (not converged)" if not p.get("converged", True) else
+                                                 "PASS" if p["passed"] else "NOT SHOWN"),
                   ("main" if p.get("headline") else "") + (" Pareto" if p.get("pareto") else ""))
                  for p in a["tradeoff"]]
         blocks += ["", Table(("mode", "target %", "cost", "verified %", "Wilson CI %", "verdict", ""),

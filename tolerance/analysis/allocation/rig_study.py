@@ -60,6 +60,7 @@ from .rig_tradeoff import (
 from .rig_variables import (
     VariableRow,
     design_variables,
+    display_value,
     requirement_names,
     unconstrained_warning,
     variable_rows,
@@ -131,8 +132,7 @@ class RigAllocation:
         passed, why = verdict(v, self.result)
 
         def tol(value, q):
-            unit, f = display_unit(q)
-            return {"value": value / f, "unit": unit}
+            return {"value": display_value(value, q), "unit": display_unit(q)[0]}
 
         flags = pareto(list(self.tradeoff))
         d = {

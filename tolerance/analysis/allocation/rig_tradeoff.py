@@ -8,8 +8,8 @@ allocation's optimum. The point at the main allocation's own mode and target *is
 allocation (when it has one mode), so the two cannot disagree. A mode is charged only for the
 inputs it uses: mode ``none`` does not use the identification (:func:`~.rig.rig_inputs`).
 
-A point is *Pareto-optimal* when no other verified point reaches at least its target at no more
-cost (one of the two strictly). The marginal cost of the target between two targets r1 < r2 of
+A point is *Pareto-optimal* when no other verified, converged point reaches at least its target at
+no more cost (one of the two strictly); it must itself be verified and converged. The marginal cost of the target between two targets r1 < r2 of
 one mode is (C(r2) − C(r1)) / (100·(r2 − r1)): cost per percentage point of qualified rate.
 """
 
@@ -39,7 +39,7 @@ class TradeoffPoint:
     cost: float | None
     verified_rate: float | None
     verified_ci: tuple[float, float] | None
-    passed: bool  #: verified and converged
+    passed: bool  #: its verification shows the target (its verdict also needs ``converged``)
     tolerances: dict  #: design variable → tolerance (internal units)
     best_reachable: float | None = None
     converged: bool = False
@@ -100,14 +100,14 @@ def _tradeoff_point(study, job: TradeoffJob) -> TradeoffPoint:
                              not_used=not_used)
     v = verify(model, inputs, req, r.tolerances, samples=search.verify_samples, seed=job.vseed)
     tol = {name: float(r.tolerances[inputs[idx[0]].name]) for name, idx in design_variables(inputs)}
-    return TradeoffPoint(job.mode, job.target, True, float(r.cost), v.rate, v.rate_ci, bool(v.passed and r.converged),
-                         tol, converged=r.converged, convergence=r.convergence.describe(), not_used=not_used)
+    return TradeoffPoint(job.mode, job.target, True, float(r.cost), v.rate, v.rate_ci, bool(v.passed), tol,
+                         converged=r.converged, convergence=r.convergence.describe(), not_used=not_used)
 
 
 def headline_point(mode: str, target: float, result, verification: Verification, tolerances: dict) -> TradeoffPoint:
     """The main allocation as the trade-off point of its mode and target."""
     return TradeoffPoint(mode, float(target), True, float(result.cost), verification.rate, verification.rate_ci,
-                         bool(verification.passed and result.converged), dict(tolerances), converged=result.converged,
+                         bool(verification.passed), dict(tolerances), converged=result.converged,
                          convergence=result.convergence.describe(), headline=True)
 
 
@@ -129,7 +129,7 @@ def run_tradeoff(backend, study, jobs: list, progress, n_steps: int, headline=No
 
 def pareto(points: list[TradeoffPoint]) -> list[bool]:
     """Per point: on the Pareto front of (target ↑, cost ↓) over the verified points (module docstring)."""
-    ok = [p.feasible and p.passed and p.cost is not None for p in points]
+    ok = [p.feasible and p.passed and p.converged and p.cost is not None for p in points]
     out = []
     for p, good in zip(points, ok, strict=True):
         if not good:

@@ -15,7 +15,13 @@ from .result import AllocationResult
 from .rig import RigModel, display_unit
 
 __all__ = ["VariableRow", "design_variables", "variable_rows", "unconstrained_warning", "direction",
-           "describe_cost", "requirement_names"]
+           "describe_cost", "requirement_names", "display_value"]
+
+
+def display_value(value: float, quantity: str) -> float:
+    """A tolerance (mm or rad) in the display unit of its kind (µm, ″), to 12 significant digits, so that a
+    drawing value reads as one (14, not 13.999999999999998 after the round trip through radians)."""
+    return float(f"{value / display_unit(quantity)[1]:.12g}")
 
 
 def design_variables(inputs) -> list[tuple[str, list[int]]]:
@@ -76,10 +82,11 @@ class VariableRow:
     binding: tuple[str, ...] = ()  #: the modes whose requirement sees it, when at a bound
 
     def to_dict(self) -> dict:
-        unit, f = display_unit(self.quantity)
-        return {"name": self.name, "quantity": self.quantity, "unit": unit, "cost_model": self.cost_model,
-                "start": self.start / f, "allocated": self.allocated / f, "unrounded": self.unrounded / f,
-                "bounds": [b / f for b in self.bounds], "cost_start": self.cost_start, "cost": self.cost,
+        unit, q = display_unit(self.quantity)[0], self.quantity
+        return {"name": self.name, "quantity": q, "unit": unit, "cost_model": self.cost_model,
+                "start": display_value(self.start, q), "allocated": display_value(self.allocated, q),
+                "unrounded": display_value(self.unrounded, q), "bounds": [display_value(b, q) for b in self.bounds],
+                "cost_start": self.cost_start, "cost": self.cost,
                 "change_pct": 100.0 * (self.allocated / self.start - 1.0),
                 "direction": direction(self.start, self.allocated), "inputs": list(self.inputs),
                 "at_bound": self.bound, "bound_reason": self.reason, "bound_text": self.reason_text,
