@@ -66,12 +66,14 @@ def _constraints(a: dict) -> dict | None:
     rows = [[c["mode"], "—" if c.get("crn_rate") is None else f"{100 * c['crn_rate']:.2f}",
              f"{100 * rec['crn_target']:.2f}" if rec.get("crn_target") is not None else "—",
              "binding" if c["active"] else "slack", f"{c['multiplier']:.4g}"] for c in cons]
-    return {"caption": "Constraints at the optimum (CRN dockings, before rounding)",
-            "header": ["requirement (mode)", "CRN rate (%)", "internal target (%)", "state", "multiplier λ"],
+    return {"caption": "Constraints at the optimum (CRN dockings)",
+            "header": ["requirement (mode)", "CRN rate of the result (%)", "internal target (%)", "state",
+                       "multiplier λ"],
             "rows": rows, "kv": False, "left": 1,
-            "note": "A binding constraint holds the allocation: without it the tolerances would relax. λ is the "
-                    f"optimiser's marginal cost of the constraint ({a.get('cost_unit', 'cost units')} per unit of the "
-                    "normalised exceedance quantile); the marginal cost of the target in rate terms is below."}
+            "note": "A binding constraint holds the allocation: without it the tolerances would relax. The state and λ "
+                    "are those of the optimiser's solution, before rounding to drawing values; λ is its marginal cost "
+                    f"of the constraint ({a.get('cost_unit', 'cost units')} per unit of the normalised exceedance "
+                    "quantile); the marginal cost of the target in rate terms is below."}
 
 
 def _marginal(a: dict) -> tuple[dict | None, str]:
