@@ -171,11 +171,13 @@ def _check_table(what: str, path, doc: dict, refuse: bool = False, event=event) 
         if path is not None:
             # a value is reported at its own key (or a key inside it, or the table holding it), at its
             # entry (a rule across the entry's keys), at the variables (an input two entries set, or a
-            # start it needs), or at the target it makes unreachable
+            # start it needs), at the target it makes unreachable, or at the CRN dockings too few for the
+            # target the optimiser then needs (its surrogate corrected onto the docking engine)
             want = field_path(path)
-            related = {want, field_path(path[:3]), "allocation.variables", "allocation.target"}
+            related = {want, field_path(path[:3]), "allocation.variables", "allocation.target", "allocation.samples"}
+            entry = field_path(path[:3])  # a rule across the entry's keys may name the other key it ties
             assert (key in related or want.startswith((key + ".", key + "["))
-                    or key.startswith((want + ".", want + "["))), (what, line)
+                    or key.startswith((want + ".", want + "[", entry + "."))), (what, line)
 
 
 @settings(FUZZ, max_examples=25)

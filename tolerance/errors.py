@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["ToleranceError", "ArgumentError", "StudyFileError", "DataFileError", "OutputExistsError", "OutputError", "ReportError",
-           "AllocationError", "InfeasibleRequirementError", "InverseKinematicsError", "PairingError",
+           "AllocationError", "InfeasibleRequirementError", "UnconfirmableRateError", "InverseKinematicsError", "PairingError",
            "ClusterError", "ClusterArgumentError", "AllocationArgumentError", "value_text"]
 
 
@@ -86,6 +86,11 @@ class AllocationError(ToleranceError, ValueError):
     """A bad tolerance-allocation problem: an input, cost, requirement or model that
     cannot be used (:mod:`tolerance.allocation`). The message is one line and names
     the input or argument."""
+
+
+class UnconfirmableRateError(AllocationError):
+    """A rate that the given number of samples cannot confirm, even with every sample inside
+    (:func:`tolerance.statistics.estimators.required_rate`): more samples are needed."""
 
 
 class InfeasibleRequirementError(AllocationError):

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ..errors import AllocationError
+from ..errors import UnconfirmableRateError
 
 __all__ = ["t_quantile", "normal_quantile", "wilson_interval", "required_rate", "quantile_ranks", "moment_shape"]
 
@@ -78,7 +78,7 @@ def required_rate(rate: float, n: int, confidence: float) -> float:
         return (c - z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / d
 
     if lower_end(1.0) - rate < 0:
-        raise AllocationError(f"{n:,} samples cannot confirm a rate of {rate:g} at {confidence:g} confidence "
+        raise UnconfirmableRateError(f"{n:,} samples cannot confirm a rate of {rate:g} at {confidence:g} confidence "
                               f"(even with every sample inside); use more samples")
     return float(brentq(lambda p: lower_end(p) - rate, rate, 1.0, xtol=1e-14))
 

@@ -29,7 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...errors import AllocationError, ArgumentError, InfeasibleRequirementError, StudyFileError
+from ...errors import (
+    AllocationError,
+    ArgumentError,
+    InfeasibleRequirementError,
+    StudyFileError,
+    UnconfirmableRateError,
+)
 from ...limits import CRN_SAMPLES, TARGETS, VERIFY_SAMPLES, shown
 from ...simulation.engines import resolve_engine, resolve_threads
 from ...simulation.execution import ExecutionOptions
@@ -418,6 +424,9 @@ def _allocation(study: Study, model: RigModel, inputs, requirement, sizes: _Size
         res, corrections, surrogate, build = optimise_rig(model, inputs, requirement, search)
     except InfeasibleRequirementError:
         raise
+    except UnconfirmableRateError as exc:  # the CRN target, raised to correct the surrogate, is beyond them
+        raise AllocationError(f"{study.path or '<study>'}: allocation.samples: {sizes.crn:,} CRN dockings are too "
+                              f"few for the optimiser's corrected target ({exc}); raise --samples") from None
     except AllocationError as exc:
         raise AllocationError(f"{study.path or '<study>'}: [allocation]: {exc}") from None
     if not res.feasible:
