@@ -149,13 +149,9 @@ def _check_decreasing(where: str, cost: Cost, lo: float, hi: float) -> None:
             f"cost({grid[j]:g}) = {c[j]:g}, cost({grid[j + 1]:g}) = {c[j + 1]:g}")
 
 
-def build_problem(inputs, fixed=(), *, allocation: bool = True) -> Problem:
-    """Check ``inputs`` as a set and build the :class:`Problem`.
-
-    ``fixed``: further input names to treat as fixed (they must exist).
-    ``allocation=False`` (evaluating given tolerances only): design variables need no cost
-    and every input may be fixed.
-    """
+def _checked_inputs(inputs, fixed) -> tuple[tuple, tuple, list]:
+    """``(inputs, names, is_fixed)`` of a set of inputs: Input objects, unique names, ``fixed``
+    names among them, no fixed input in a group and no group named as an input."""
     if isinstance(inputs, Input):
         inputs = [inputs]
     try:
@@ -186,6 +182,17 @@ def build_problem(inputs, fixed=(), *, allocation: bool = True) -> Problem:
             raise AllocationError(f"input {inp.name!r}: a fixed input cannot be in a group (group {inp.group!r})")
         if inp.group is not None and inp.group in seen:
             raise AllocationError(f"group name {inp.group!r} is also an input name")
+    return inputs, names, is_fixed
+
+
+def build_problem(inputs, fixed=(), *, allocation: bool = True) -> Problem:
+    """Check ``inputs`` as a set and build the :class:`Problem`.
+
+    ``fixed``: further input names to treat as fixed (they must exist).
+    ``allocation=False`` (evaluating given tolerances only): design variables need no cost
+    and every input may be fixed.
+    """
+    inputs, names, is_fixed = _checked_inputs(inputs, fixed)
 
     var_of = np.full(len(inputs), -1, dtype=int)
     var_names, members = [], []
